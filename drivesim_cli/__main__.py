@@ -1,0 +1,5 @@
+import sys
+
+from drivesim_cli import main
+
+sys.exit(main())
