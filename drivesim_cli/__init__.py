@@ -31,7 +31,7 @@ class CLIError(Exception):
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drivesim", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="drivesim", description="drivesim: a top-down driving simulator and the agents that learn to drive in it.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name, (module_name, help_text) in SUBCOMMANDS.items():
