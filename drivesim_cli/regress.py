@@ -1,0 +1,171 @@
+"""`drivesim scenarios` (list the registry) and `drivesim regress` (run a suite as a regression test)."""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import sys
+from pathlib import Path
+
+from drivesim_cli import CLIError
+
+
+# -- drivesim scenarios ---------------------------------------------------------------
+
+def add_scenarios_parser(subparsers) -> None:
+    p = subparsers.add_parser("scenarios", help="list the scenario registry",
+                              description="List every scenario in the registry (drivesim situations and "
+                                          "highway-env scenarios) with a one-line description, and the built-in suites.")
+    p.add_argument("--family", choices=["drivesim", "highway-env"], help="only this family")
+    p.set_defaults(func=run_scenarios)
+
+
+def run_scenarios(args) -> int:
+    import scenarios
+    from scenarios.registry import builtin_suite_names
+
+    try:
+        items = scenarios.list_scenarios(family=args.family)
+        suites = [scenarios.load_suite(n) for n in builtin_suite_names()]
+    except scenarios.ScenarioError as err:
+        raise CLIError(str(err)) from None
+    width = max((len(s.name) for s in items), default=8)
+    fam = max((len(s.family) for s in items), default=8)
+    print(f"{'NAME'.ljust(width)}  {'FAMILY'.ljust(fam)}  DESCRIPTION")
+    for s in items:
+        print(f"{s.name.ljust(width)}  {s.family.ljust(fam)}  {s.description}")
+    print()
+    print("use: scenarios.make(NAME), gymnasium.make('scenarios:scenario/NAME-v0'), drivesim train --env scenario:NAME")
+    if suites and args.family is None:
+        print()
+        print("suites (drivesim regress --suite NAME):")
+        for s in suites:
+            print(f"  {s.name}: {len(s.scenarios)} scenarios. {s.description}")
+    return 0
+
+
+# -- drivesim regress -----------------------------------------------------------------
+
+def add_regress_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "regress", help="run a scenario suite as a regression test",
+        description="Run every scenario of a suite on its seeds in parallel processes, check the success "
+                    "criteria, compare the metrics and trajectory hashes with a baseline, print a table, "
+                    "write JSON / JUnit XML and exit 1 on any failure or regression.")
+    p.add_argument("--suite", default="builtin", metavar="FILE|NAME",
+                   help="a suite file, a built-in suite name, or a single scenario (default: builtin)")
+    who = p.add_mutually_exclusive_group()
+    who.add_argument("--driver", choices=["reference", "random", "zero"], default=None,
+                     help="a built-in driver (default: reference)")
+    who.add_argument("--checkpoint", metavar="PATH", help="drive with a trained checkpoint (agents.load_policy)")
+    p.add_argument("--baseline", metavar="FILE",
+                   help="compare with this baseline (default: the suite's, when recorded with the same driver)")
+    p.add_argument("--update-baseline", action="store_true",
+                   help="write the measured runs as the new baseline (atomically) instead of comparing")
+    p.add_argument("--junit", metavar="FILE", help="write JUnit XML here")
+    p.add_argument("--json", metavar="FILE", help="write the full result as JSON here")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
+                   help="parallel processes (default: %(default)s)")
+    p.add_argument("--no-hash", action="store_true", help="do not compare trajectory hashes")
+    p.add_argument("-q", "--quiet", action="store_true", help="no per-run progress lines")
+    p.set_defaults(func=run_regress)
+
+
+def _checkpoint_policy(path: str, env):
+    """Driver factory for a checkpoint (module level, so that worker processes can unpickle it)."""
+    from agents import load_policy
+
+    policy = load_policy(path)
+    want = getattr(policy, "observation_space", None)
+    if want is not None and getattr(want, "shape", None) != env.observation_space.shape:
+        raise ValueError(f"checkpoint {path} expects observations of shape {want.shape}, "
+                         f"this scenario's env gives {env.observation_space.shape}")
+    return policy
+
+
+def _checkpoint_driver(path: str):
+    from scenarios import Driver
+
+    p = Path(path)
+    if not p.exists():
+        raise CLIError(f"--checkpoint {path}: no such file")
+    try:
+        from agents import load_policy
+    except ImportError as err:
+        raise CLIError(f"--checkpoint needs agents.load_policy, which is not available ({err})") from None
+    try:
+        load_policy(str(p))  # fail early, in this process, on a bad file
+    except Exception as err:  # noqa: BLE001
+        raise CLIError(f"--checkpoint {path}: cannot load: {err}") from None
+    return Driver("checkpoint", functools.partial(_checkpoint_policy, str(p.resolve())))
+
+
+def run_regress(args) -> int:
+    import dataclasses
+
+    import scenarios
+    from scenarios.baseline import load_baseline, write_baseline
+    from scenarios.report import format_table, write_json, write_junit
+    from scenarios.runner import run_suite
+
+    if args.workers < 1:
+        raise CLIError("--workers must be at least 1")
+    try:
+        suite = scenarios.load_suite(args.suite)
+    except scenarios.ScenarioError as err:
+        raise CLIError(str(err)) from None
+    if args.no_hash:
+        suite = dataclasses.replace(suite, check_hash=False)
+    driver = _checkpoint_driver(args.checkpoint) if args.checkpoint else (args.driver or "reference")
+    dname = "checkpoint" if args.checkpoint else driver
+
+    notes = []
+    baseline = None
+    baseline_path = args.baseline or suite.baseline
+    if args.update_baseline:
+        if not baseline_path:
+            raise CLIError(f"--update-baseline: suite {suite.name!r} names no baseline file; give --baseline FILE")
+    elif args.baseline:
+        try:
+            baseline = load_baseline(args.baseline)
+        except scenarios.ScenarioError as err:
+            raise CLIError(str(err)) from None
+        if baseline.get("driver") != dname:
+            notes.append(f"baseline {args.baseline} was recorded with driver {baseline.get('driver')!r}, "
+                         f"this run uses {dname!r}")
+    elif baseline_path:
+        if not Path(baseline_path).exists():
+            notes.append(f"no baseline at {baseline_path} yet (create it with --update-baseline)")
+        else:
+            try:
+                candidate = load_baseline(baseline_path)
+            except scenarios.ScenarioError as err:
+                raise CLIError(str(err)) from None
+            if candidate.get("driver") == dname:
+                baseline = candidate
+            else:
+                notes.append(f"the suite's baseline was recorded with driver {candidate.get('driver')!r}: "
+                             f"not compared for driver {dname!r} (criteria still apply)")
+
+    def progress(r, done, total):
+        if not args.quiet:
+            print(f"[{done}/{total}] {r.key}: {r.status.upper()} ({r.wall_time:.1f} s)", file=sys.stderr, flush=True)
+
+    result = run_suite(suite, driver=driver, workers=args.workers, baseline=baseline, progress=progress)
+    if baseline is not None:
+        result.baseline = str(args.baseline or baseline_path)
+    result.notes.extend(notes)
+    if args.update_baseline:
+        write_baseline(baseline_path, result)
+        result.notes.append(f"wrote baseline {baseline_path} ({len(result.runs)} runs, driver {dname!r})")
+
+    print(format_table(result))
+    try:
+        if args.json:
+            write_json(args.json, result)
+        if args.junit:
+            write_junit(args.junit, result)
+    except OSError as err:
+        raise CLIError(f"cannot write the report: {err}") from None
+    return 1 if result.failures else 0

@@ -1,0 +1,343 @@
+"""The regression runner: run every scenario of a suite on its seeds (in parallel processes),
+measure each run, check the success criteria, compare with a baseline, hash trajectories.
+
+Library level: a driver is a spec (see :mod:`scenarios.drivers`); nothing here imports
+``agents`` or the CLI.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import multiprocessing
+import os
+import time
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from scenarios.drivers import check_driver, driver_name, make_policy
+from scenarios.spec import CRITERIA, METRICS, Scenario, Suite
+
+HASH_DECIMALS = 6
+SAFETY_MAX_STEPS = 100_000
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    seed: int
+    driver: str
+    status: str = "pass"  # pass | fail | xfail | xpass | error
+    metrics: dict[str, Any] = field(default_factory=dict)
+    criteria_failures: list[str] = field(default_factory=list)
+    regressions: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    trajectory_hash: str = ""
+    error: str = ""
+    wall_time: float = 0.0
+
+    @property
+    def key(self) -> str:
+        return f"{self.scenario}/seed={self.seed}"
+
+    @property
+    def failed(self) -> bool:
+        return self.status in ("fail", "error") or bool(self.regressions)
+
+    @property
+    def verdict(self) -> str:
+        if self.status == "error":
+            return "ERROR"
+        if self.status == "fail":
+            return "FAIL"
+        if self.regressions:
+            return "REGRESSED"
+        return self.status.upper()
+
+    def reasons(self) -> list[str]:
+        out = []
+        if self.error:
+            out.append(self.error.strip().splitlines()[-1])
+        out += self.criteria_failures
+        out += self.regressions
+        return out
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["key"] = self.key
+        d["verdict"] = self.verdict
+        d["failed"] = self.failed
+        return d
+
+
+@dataclass
+class SuiteResult:
+    suite: str
+    driver: str
+    runs: list[RunResult]
+    wall_time: float = 0.0
+    workers: int = 1
+    baseline: str | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def failures(self) -> list[RunResult]:
+        return [r for r in self.runs if r.failed]
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+    def to_dict(self) -> dict:
+        return {
+            "suite": self.suite,
+            "driver": self.driver,
+            "passed": self.passed,
+            "wall_time": self.wall_time,
+            "workers": self.workers,
+            "baseline": self.baseline,
+            "notes": self.notes,
+            "counts": {v: sum(r.verdict == v for r in self.runs)
+                       for v in ("PASS", "FAIL", "XFAIL", "XPASS", "ERROR", "REGRESSED")},
+            "failures": [{"run": r.key, "verdict": r.verdict, "reasons": r.reasons()} for r in self.failures],
+            "runs": [r.to_dict() for r in self.runs],
+        }
+
+
+# -- trajectory hash ------------------------------------------------------------------
+
+class TrajectoryHasher:
+    """sha256 over every step's observation, action and reward, as float64 rounded to
+    ``HASH_DECIMALS`` decimals: stable across processes, sensitive to any real change."""
+
+    def __init__(self, decimals: int = HASH_DECIMALS):
+        self.decimals = decimals
+        self.h = hashlib.sha256()
+
+    def _feed(self, x) -> None:
+        a = np.asarray(x, dtype=np.float64).ravel()
+        a = np.round(a, self.decimals) + 0.0  # + 0.0 turns -0.0 into 0.0
+        self.h.update(len(a).to_bytes(4, "little"))
+        self.h.update(a.astype("<f8").tobytes())
+
+    def reset(self, obs) -> None:
+        self.h.update(b"R")
+        self._feed(obs)
+
+    def step(self, action, obs, reward) -> None:
+        self.h.update(b"S")
+        self._feed(action)
+        self._feed(obs)
+        self._feed([reward])
+
+    def hexdigest(self) -> str:
+        return self.h.hexdigest()
+
+
+# -- one run --------------------------------------------------------------------------
+
+def _num(x) -> float | None:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def check_criteria(scenario: Scenario, metrics: dict) -> list[str]:
+    failures = []
+    for crit, bound in scenario.criteria.items():
+        metric, op, _ = CRITERIA[crit]
+        value = metrics.get(metric)
+        if value is None:
+            what = "no lap completed" if metric == "lap_time" else f"{metric} not measured by this env"
+            failures.append(f"{crit} = {bound}: {what}")
+            continue
+        ok = value >= bound if op == ">=" else value <= bound
+        if not ok:
+            failures.append(f"{crit} = {bound}: {metric} was {_fmt(value)}")
+    return failures
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.3f}".rstrip("0").rstrip(".") if abs(v) < 1e6 else f"{v:.3g}"
+    return str(v)
+
+
+def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_overrides: dict | None = None) -> RunResult:
+    """Run one scenario on one seed with one driver; never raises (errors become ``error``)."""
+    from scenarios.registry import make
+
+    name = driver_name(driver)
+    result = RunResult(scenario=scenario.name, seed=int(seed), driver=name)
+    t0 = time.perf_counter()
+    env = None
+    try:
+        env = make(scenario, **(env_overrides or {}))
+        policy = make_policy(driver, env, seed)
+        if hasattr(policy, "reset"):
+            policy.reset()
+        hasher = TrajectoryHasher()
+        obs, info = env.reset(seed=int(seed))
+        hasher.reset(obs)
+        ret = 0.0
+        steps = 0
+        speeds: list[float] = []
+        clearances = [c for c in [_num(info.get("clearance"))] if c is not None]
+        crashed_before = bool(info.get("crashed", False))
+        crash_count = 0
+        limit = scenario.max_steps or SAFETY_MAX_STEPS
+        stop_reason = "step limit"
+        terminated = truncated = False
+        while steps < limit:
+            action = np.asarray(policy(obs), dtype=np.float32)
+            obs, reward, terminated, truncated, info = env.step(action)
+            steps += 1
+            ret += float(reward)
+            hasher.step(action, obs, reward)
+            s = _num(info.get("speed"))
+            if s is not None:
+                speeds.append(s)
+            c = _num(info.get("clearance"))
+            if c is not None:
+                clearances.append(c)
+            crashed = bool(info.get("crashed", False))
+            crash_count += crashed and not crashed_before
+            crashed_before = crashed
+            if terminated or truncated:
+                stop_reason = "terminated" if terminated else "truncated"
+                break
+            if scenario.stop_after_laps and (info.get("laps") or 0) >= scenario.stop_after_laps:
+                stop_reason = f"{scenario.stop_after_laps} lap(s) done"
+                break
+        lap_times = [float(t) for t in (info.get("lap_times") or [])]
+        collisions = info.get("collisions")
+        result.metrics = {
+            "laps": int(info["laps"]) if info.get("laps") is not None else None,
+            "lap_time": min(lap_times) if lap_times else None,
+            "lap_times": lap_times,
+            "collisions": int(collisions) if collisions is not None else crash_count,
+            "progress": _num(info.get("progress")),
+            "min_clearance": min(clearances) if clearances else None,
+            "return": ret,
+            "mean_speed": float(np.mean(speeds)) if speeds else None,
+            "steps": steps,
+            "sim_time": _num(info.get("time")),
+            "stop_reason": stop_reason,
+        }
+        result.trajectory_hash = hasher.hexdigest()
+        result.criteria_failures = check_criteria(scenario, result.metrics)
+        xfail = scenario.expected_to_fail(name)
+        if result.criteria_failures:
+            result.status = "xfail" if xfail else "fail"
+        else:
+            result.status = "xpass" if xfail else "pass"
+    except Exception:  # noqa: BLE001 - a broken run is reported, not raised
+        result.status = "error"
+        result.error = traceback.format_exc()
+    finally:
+        if env is not None:
+            try:
+                env.close()
+            except Exception:
+                pass
+    result.wall_time = time.perf_counter() - t0
+    return result
+
+
+def _run_task(task: tuple) -> RunResult:
+    scenario, seed, driver, overrides = task
+    return run_scenario(scenario, seed, driver, overrides)
+
+
+def _worker_init() -> None:
+    # one thread per worker: the workers are the parallelism
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except Exception:
+        pass
+
+
+# -- baseline comparison --------------------------------------------------------------
+
+def compare_run(run: RunResult, entry: dict | None, suite: Suite, scenario: Scenario) -> None:
+    """Append to ``run.regressions`` every metric worse than ``entry`` beyond its tolerance,
+    and a changed trajectory hash."""
+    if run.status == "error":
+        return
+    if entry is None:
+        run.notes.append("not in the baseline")
+        return
+    base = entry.get("metrics", {})
+    for metric, higher_is_better in METRICS.items():
+        if metric not in base or base[metric] is None:
+            continue
+        b = float(base[metric])
+        now = run.metrics.get(metric)
+        if now is None:
+            run.regressions.append(f"{metric}: baseline {_fmt(b)}, now not measured")
+            continue
+        tol = suite.tolerance(scenario, metric)
+        allowed = max(tol.get("abs", 0.0), tol.get("rel", 0.0) * abs(b))
+        worse = (b - now) if higher_is_better else (now - b)
+        if worse > allowed + 1e-9:
+            run.regressions.append(f"{metric}: {_fmt(now)} vs baseline {_fmt(b)} (tolerance {_fmt(allowed)})")
+    old_hash = entry.get("trajectory_hash")
+    if suite.check_hash and old_hash and old_hash != run.trajectory_hash:
+        run.regressions.append(
+            f"trajectory hash changed: {old_hash[:12]} -> {run.trajectory_hash[:12]} (the behaviour changed)")
+
+
+# -- the suite ------------------------------------------------------------------------
+
+def run_suite(
+    suite: Suite,
+    driver: Any = "reference",
+    workers: int = 1,
+    baseline: dict | None = None,
+    progress: Callable[[RunResult, int, int], None] | None = None,
+    env_overrides: dict | None = None,
+) -> SuiteResult:
+    """Run every scenario of ``suite`` on its seeds; ``workers > 1`` runs them in that many
+    processes (the driver spec must then be picklable). ``baseline`` is a loaded baseline
+    (see :mod:`scenarios.baseline`) to compare with, or None."""
+    check_driver(driver)
+    t0 = time.perf_counter()
+    tasks = [(sc, seed, driver, env_overrides) for sc in suite.scenarios for seed in sc.seeds]
+    order = {(sc.name, seed): i for i, (sc, seed, _, _) in enumerate(tasks)}
+    results: list[RunResult] = []
+    workers = max(1, min(int(workers), len(tasks)))
+    if workers == 1:
+        for task in tasks:
+            r = _run_task(task)
+            results.append(r)
+            if progress:
+                progress(r, len(results), len(tasks))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
+            futures = [pool.submit(_run_task, task) for task in tasks]
+            for fut in as_completed(futures):
+                r = fut.result()
+                results.append(r)
+                if progress:
+                    progress(r, len(results), len(tasks))
+    results.sort(key=lambda r: order[(r.scenario, r.seed)])
+    out = SuiteResult(suite=suite.name, driver=driver_name(driver), runs=results, workers=workers)
+    if baseline is not None:
+        by_name = {sc.name: sc for sc in suite.scenarios}
+        runs = baseline.get("runs", {})
+        for r in results:
+            compare_run(r, runs.get(r.key), suite, by_name[r.scenario])
+    out.wall_time = time.perf_counter() - t0
+    return out
