@@ -1,0 +1,19 @@
+"""drivesim agents: the seed paper's hybrid actor-critic/PPO agent (eq. 21), read online
+(`hybrid-online`) and batched (`hybrid`), with its two baselines, vanilla actor-critic
+(`ac`) and PPO-clip (`ppo`), on PyTorch.
+
+    import agents
+    result = agents.train("CartPole-v1", "hybrid", seed=0, steps=100_000, out_dir="runs/cp")
+    policy = agents.load_policy("runs/cp/checkpoint.pt")   # policy(obs) -> action
+    returns = agents.evaluate(policy, episodes=100)
+
+Envs are chosen by Gymnasium id only; this package never imports drivesim or scenarios.
+"""
+
+from .checkpoint import CheckpointError, load_checkpoint
+from .config import ALGORITHMS, ConfigError, make_config, resolve_config
+from .evaluate import Policy, evaluate, load_policy
+from .train import TrainResult, TrainState, resume, train
+
+__all__ = ["ALGORITHMS", "CheckpointError", "ConfigError", "Policy", "TrainResult", "TrainState", "evaluate",
+           "load_checkpoint", "load_policy", "make_config", "resolve_config", "resume", "train"]

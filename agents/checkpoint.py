@@ -1,0 +1,97 @@
+"""Checkpoints: one `torch.save`d dict of tensors and plain Python values (networks,
+optimisers, normalisation statistics, config, counters, the env id and kwargs, and a
+description of the spaces). Written atomically (temp file + os.replace); loaded with
+`torch.load(weights_only=True)`, so loading never executes code. Inspect one with
+`python -c "import torch; print(torch.load('checkpoint.pt', weights_only=True).keys())"`."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+FORMAT = "drivesim-agents-checkpoint"
+VERSION = 1
+REQUIRED = ("format", "version", "algo", "env_id", "env_kwargs", "config", "observation_space", "action_space", "agent", "counters")
+
+
+class CheckpointError(Exception):
+    """A checkpoint is missing, corrupt, of another format, or does not match the env."""
+
+
+def space_spec(space: gym.Space) -> dict[str, Any]:
+    if isinstance(space, gym.spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
+    if isinstance(space, gym.spaces.Box):
+        return {"type": "Box", "shape": list(space.shape), "low": space.low.astype(np.float64).flatten().tolist(),
+                "high": space.high.astype(np.float64).flatten().tolist(), "dtype": str(space.dtype)}
+    raise CheckpointError(f"unsupported space {space}")
+
+
+def space_from_spec(spec: dict[str, Any]) -> gym.Space:
+    if spec["type"] == "Discrete":
+        return gym.spaces.Discrete(spec["n"], start=spec.get("start", 0))
+    shape = tuple(spec["shape"])
+    return gym.spaces.Box(np.array(spec["low"]).reshape(shape), np.array(spec["high"]).reshape(shape), shape, dtype=np.dtype(spec["dtype"]))
+
+
+def _describe(spec: dict[str, Any]) -> str:
+    return f"Discrete({spec['n']})" if spec["type"] == "Discrete" else f"Box(shape={tuple(spec['shape'])})"
+
+
+def check_spaces(ckpt: dict[str, Any], observation_space: gym.Space, action_space: gym.Space, env_id: str) -> None:
+    """Raise CheckpointError if the env's spaces are not the checkpoint's."""
+    for what, saved, actual in (("observation", ckpt["observation_space"], observation_space), ("action", ckpt["action_space"], action_space)):
+        try:
+            have = space_spec(actual)
+        except CheckpointError:
+            raise CheckpointError(f"env {env_id!r} has an unsupported {what} space {actual}") from None
+        same = have["type"] == saved["type"] and (
+            have.get("n") == saved.get("n") if have["type"] == "Discrete"
+            else have["shape"] == saved["shape"] and np.allclose(have["low"], saved["low"]) and np.allclose(have["high"], saved["high"]))
+        if not same:
+            raise CheckpointError(f"checkpoint {what} space {_describe(saved)} does not match env {env_id!r} {what} space {_describe(have)}"
+                                  f" (the checkpoint was trained on {ckpt['env_id']!r})")
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"format": FORMAT, "version": VERSION, **payload}
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            torch.save(payload, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if path.is_dir():
+        path = path / "checkpoint.pt"
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {str(path)!r} not found")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # truncated file, not a zip, pickled code refused, ...
+        raise CheckpointError(f"checkpoint {str(path)!r} is corrupt or not a drivesim checkpoint ({type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        raise CheckpointError(f"checkpoint {str(path)!r} is not a drivesim agents checkpoint")
+    if ckpt.get("version") != VERSION:
+        raise CheckpointError(f"checkpoint {str(path)!r} has format version {ckpt.get('version')!r}; this code reads version {VERSION}")
+    missing = [k for k in REQUIRED if k not in ckpt]
+    if missing:
+        raise CheckpointError(f"checkpoint {str(path)!r} is missing {', '.join(missing)}")
+    return ckpt

@@ -1,0 +1,284 @@
+"""Typed configuration: one dataclass per algorithm, TOML loading, `key=value` overrides.
+
+Every field carries its documentation in the ``doc`` entry of its metadata (shown by
+``describe(cls)`` and by ``drivesim train --algo X --show-config``). Unknown keys and bad
+values raise :class:`ConfigError` naming the key. Tuned presets live in
+``agents/presets/{algo}-{env}.toml`` (``env`` is the Gymnasium id with any ``module:``
+prefix dropped and ``/`` replaced by ``-``) and are picked when no config file is given.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+PRESET_DIR = Path(__file__).parent / "presets"
+
+
+class ConfigError(ValueError):
+    """A configuration key is unknown or its value is invalid."""
+
+
+def _f(default: Any, doc: str, choices: tuple | None = None):
+    meta = {"doc": doc}
+    if choices is not None:
+        meta["choices"] = choices
+    if isinstance(default, (list, tuple)):
+        return field(default_factory=lambda d=tuple(default): d, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+@dataclass
+class CommonConfig:
+    """Fields shared by every algorithm."""
+
+    num_envs: int = _f(1, "Number of parallel environments (a Gymnasium vector env).")
+    vectorization: str = _f("sync", "Vector env kind: 'sync' (one process) or 'async' (one process per env).", ("sync", "async"))
+    gamma: float = _f(0.99, "Discount factor.")
+    hidden_sizes: tuple[int, ...] = _f((64, 64), "Hidden layer widths of the actor and of the critic (separate networks).")
+    activation: str = _f("tanh", "Hidden activation.", ("tanh", "relu"))
+    ortho_init: bool = _f(True, "Orthogonal initialisation (gain sqrt(2) hidden, 0.01 policy head, 1 value head).")
+    normalize_obs: bool = _f(True, "Normalise observations by a running mean/std (saved in checkpoints).")
+    normalize_reward: bool = _f(False, "Scale rewards by the running std of the discounted return (as SB3's VecNormalize).")
+    clip_obs: float = _f(10.0, "Clip normalised observations to [-clip_obs, clip_obs].")
+    exploration: str = _f("gaussian", "Continuous actions only: 'gaussian' (white noise, state-independent std) or 'gsde' (generalised state-dependent exploration: noise time-correlated through the state, resampled every sde_sample_freq steps).", ("gaussian", "gsde"))
+    log_std_init: float = _f(0.0, "Continuous actions: initial log std (of the action noise, or of the gSDE weight noise).")
+    sde_sample_freq: int = _f(-1, "gSDE: resample the noise matrix every this many steps; -1 = only at the start of each episode.")
+    max_grad_norm: float = _f(0.5, "Clip the global gradient norm to this value (<= 0 disables).")
+    adam_eps: float = _f(1e-5, "Adam epsilon.")
+    torch_threads: int = _f(1, "torch.set_num_threads in the training process (small nets are fastest single-threaded).")
+    log_interval: int = _f(1000, "Log training scalars at most every this many env steps.")
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            choices = f.metadata.get("choices")
+            if choices is not None and value not in choices:
+                raise ConfigError(f"config key '{f.name}': {value!r} is not one of {', '.join(map(repr, choices))}")
+        positive = ["num_envs", "gamma", "torch_threads", "log_interval", "clip_obs"]
+        for name in positive:
+            if hasattr(self, name) and not getattr(self, name) > 0:
+                raise ConfigError(f"config key '{name}': must be > 0, got {getattr(self, name)!r}")
+        if not self.gamma <= 1.0:
+            raise ConfigError(f"config key 'gamma': must be in (0, 1], got {self.gamma!r}")
+        if not self.hidden_sizes or any(h <= 0 for h in self.hidden_sizes):
+            raise ConfigError(f"config key 'hidden_sizes': must be a non-empty list of positive ints, got {list(self.hidden_sizes)!r}")
+        if self.sde_sample_freq == 0 or self.sde_sample_freq < -1:
+            raise ConfigError(f"config key 'sde_sample_freq': must be -1 or >= 1, got {self.sde_sample_freq!r}")
+
+
+@dataclass
+class ACConfig(CommonConfig):
+    """Vanilla actor-critic (eq. 16-17): one update per env step, SARSA action-value critic."""
+
+    lr_actor: float = _f(1e-3, "Actor learning rate alpha (Adam).")
+    lr_critic: float = _f(5e-3, "Critic learning rate beta (Adam).")
+    lr_schedule: str = _f("constant", "Learning-rate schedule over the budget.", ("constant", "linear"))
+    multiplier: str = _f("q", "What multiplies grad log pi: 'q' = q_w(s,a) as in eq. 16, 'q-v' = q_w(s,a) - E_pi q_w(s,.) (a baseline).", ("q", "q-v"))
+    ent_coef: float = _f(0.0, "Entropy bonus coefficient.")
+
+    def validate(self) -> None:
+        super().validate()
+        for name in ("lr_actor", "lr_critic"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"config key '{name}': must be > 0, got {getattr(self, name)!r}")
+
+
+@dataclass
+class HybridOnlineConfig(ACConfig):
+    """Hybrid eq. 21 read online (section 4.1): one update per step, theta_old one update behind."""
+
+    clip_eps: float = _f(0.2, "Clip range eps of the ratio pi_theta / pi_theta_old.")
+
+    def validate(self) -> None:
+        super().validate()
+        if not 0 < self.clip_eps < 1:
+            raise ConfigError(f"config key 'clip_eps': must be in (0, 1), got {self.clip_eps!r}")
+
+
+@dataclass
+class BatchedConfig(CommonConfig):
+    """Fields shared by the rollout-based algorithms (hybrid, ppo)."""
+
+    num_envs: int = _f(8, "Number of parallel environments (a Gymnasium vector env).")
+    n_steps: int = _f(128, "Steps per env per rollout (rollout size = n_steps * num_envs).")
+    n_epochs: int = _f(10, "Passes over each rollout.")
+    batch_size: int = _f(256, "Minibatch size (samples per gradient step).")
+    lr: float = _f(3e-4, "Adam learning rate (actor and critic).")
+    lr_schedule: str = _f("linear", "Learning-rate schedule over the budget: 'constant' or 'linear' (to 0).", ("constant", "linear"))
+    gae_lambda: float = _f(0.95, "GAE lambda (state-value critic).")
+    clip_eps: float = _f(0.2, "Clip range eps of the policy ratio.")
+    clip_schedule: str = _f("constant", "Clip-range schedule: 'constant' or 'linear' (to 0).", ("constant", "linear"))
+    ent_coef: float = _f(0.0, "Entropy bonus coefficient.")
+    vf_coef: float = _f(0.5, "Critic loss coefficient.")
+    target_kl: float = _f(0.0, "Stop the epochs of an update early when approx KL exceeds this (0 disables).")
+
+    def validate(self) -> None:
+        super().validate()
+        for name in ("n_steps", "n_epochs", "batch_size", "lr"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"config key '{name}': must be > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.gae_lambda <= 1:
+            raise ConfigError(f"config key 'gae_lambda': must be in [0, 1], got {self.gae_lambda!r}")
+        if not 0 < self.clip_eps < 1:
+            raise ConfigError(f"config key 'clip_eps': must be in (0, 1), got {self.clip_eps!r}")
+        if self.batch_size > self.n_steps * self.num_envs:
+            raise ConfigError(f"config key 'batch_size': {self.batch_size} exceeds the rollout size n_steps * num_envs = {self.n_steps * self.num_envs}")
+
+
+@dataclass
+class HybridConfig(BatchedConfig):
+    """Hybrid eq. 21 batched: rollouts, several epochs of shuffled minibatches against the rollout policy."""
+
+    critic: str = _f("v", "'q' = action-value critic learned by SARSA TD(0) as in the paper; 'v' = state-value critic with GAE.", ("q", "v"))
+    multiplier: str = _f("normalized", "What multiplies log clip(rho): 'q' = the action value (q_w(s,a), or the GAE return with critic 'v') as in eq. 21; 'q-v' = that minus V(s); 'normalized' = (q - V) normalised per minibatch.", ("q", "q-v", "normalized"))
+
+
+@dataclass
+class PPOConfig(BatchedConfig):
+    """PPO-clip with GAE (Schulman et al. 2017), as CleanRL / SB3 implement it."""
+
+    norm_adv: bool = _f(True, "Normalise advantages per minibatch.")
+    clip_vloss: bool = _f(False, "Clip the value loss around the rollout's value predictions (CleanRL's default is on, SB3's off).")
+
+
+CONFIG_CLASSES: dict[str, type[CommonConfig]] = {
+    "ac": ACConfig,
+    "hybrid-online": HybridOnlineConfig,
+    "hybrid": HybridConfig,
+    "ppo": PPOConfig,
+}
+ALGORITHMS = tuple(CONFIG_CLASSES)
+
+
+def config_class(algo: str) -> type[CommonConfig]:
+    try:
+        return CONFIG_CLASSES[algo]
+    except KeyError:
+        raise ConfigError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGORITHMS)}") from None
+
+
+def _coerce(cls: type, name: str, value: Any) -> Any:
+    hints = typing.get_type_hints(cls)
+    kind = hints[name]
+    bad = ConfigError(f"config key '{name}': expected {getattr(kind, '__name__', str(kind))}, got {value!r}")
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.lower() in ("true", "false"):
+            return value.lower() == "true"
+        raise bad
+    if kind is int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+            raise bad
+        return int(value)
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise bad
+        return value
+    if typing.get_origin(kind) is tuple:
+        if isinstance(value, int) and not isinstance(value, bool):
+            value = [value]
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+            raise ConfigError(f"config key '{name}': expected a list of ints, got {value!r}")
+        return tuple(value)
+    raise bad  # pragma: no cover
+
+
+def make_config(algo: str, values: dict[str, Any] | None = None, base: CommonConfig | None = None) -> CommonConfig:
+    """Build and validate the config of `algo` from `values` (over `base`, or the defaults)."""
+    cls = config_class(algo)
+    values = dict(values or {})
+    known = {f.name for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in known:
+            raise ConfigError(f"unknown config key '{key}' for algorithm {algo!r} (known: {', '.join(sorted(known))})")
+    current = dataclasses.asdict(base) if base is not None else {}
+    current = {k: v for k, v in current.items() if k in known}
+    current.update({k: _coerce(cls, k, v) for k, v in values.items()})
+    cfg = cls(**current)
+    cfg.validate()
+    return cfg
+
+
+def parse_overrides(pairs: list[str] | None) -> dict[str, Any]:
+    """Parse `key=value` strings; values are read as TOML (so 0.1, true, [64, 64]), else as strings."""
+    out: dict[str, Any] = {}
+    for pair in pairs or []:
+        if "=" not in pair:
+            raise ConfigError(f"override {pair!r} is not of the form key=value")
+        key, raw = pair.split("=", 1)
+        key = key.strip()
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw.strip()
+        out[key] = value
+    return out
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {str(path)!r} not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"config file {str(path)!r} is not valid TOML: {err}") from None
+    for key, value in data.items():
+        if isinstance(value, dict):
+            raise ConfigError(f"config file {str(path)!r}: unexpected table [{key}] (configs are flat key = value)")
+    return data
+
+
+def env_slug(env_id: str) -> str:
+    """'drivesim:drivesim/Track-v0' -> 'drivesim-Track-v0' (the preset file name part)."""
+    return env_id.split(":", 1)[-1].replace("/", "-")
+
+
+def preset_path(algo: str, env_id: str) -> Path | None:
+    path = PRESET_DIR / f"{algo}-{env_slug(env_id)}.toml"
+    return path if path.is_file() else None
+
+
+def resolve_config(algo: str, env_id: str, config_file: str | Path | None = None, overrides: dict[str, Any] | None = None) -> tuple[CommonConfig, str]:
+    """Defaults <- (config file, or else the preset for env_id if any) <- overrides.
+
+    Returns the config and a short description of where it came from."""
+    config_class(algo)
+    values: dict[str, Any] = {}
+    if config_file is not None:
+        values.update(load_toml(config_file))
+        source = str(config_file)
+    elif (p := preset_path(algo, env_id)) is not None:
+        values.update(load_toml(p))
+        source = f"preset {p.name}"
+    else:
+        source = "defaults"
+    cfg = make_config(algo, values)
+    if overrides:
+        cfg = make_config(algo, overrides, base=cfg)
+        source += " + overrides"
+    return cfg, source
+
+
+def to_dict(cfg: CommonConfig) -> dict[str, Any]:
+    d = dataclasses.asdict(cfg)
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+def describe(cls: type[CommonConfig]) -> str:
+    lines = []
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        lines.append(f"{f.name} = {default!r}\n    {f.metadata.get('doc', '')}")
+    return "\n".join(lines)

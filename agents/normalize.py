@@ -1,0 +1,90 @@
+"""Running statistics for observation normalisation and reward scaling (saved in checkpoints)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+class RunningMeanStd:
+    """Parallel (Chan et al.) running mean and variance, float64."""
+
+    def __init__(self, shape: tuple[int, ...] = ()):
+        self.mean = np.zeros(shape, np.float64)
+        self.var = np.ones(shape, np.float64)
+        self.count = 1e-4
+
+    def update(self, x: np.ndarray) -> None:
+        x = np.asarray(x, np.float64)
+        batch_mean, batch_var, n = x.mean(0), x.var(0), x.shape[0]
+        delta = batch_mean - self.mean
+        total = self.count + n
+        self.mean = self.mean + delta * n / total
+        m2 = self.var * self.count + batch_var * n + delta**2 * self.count * n / total
+        self.var = m2 / total
+        self.count = total
+
+    def state_dict(self) -> dict:
+        return {"mean": torch.from_numpy(self.mean.copy()), "var": torch.from_numpy(self.var.copy()), "count": float(self.count)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.mean = state["mean"].numpy().astype(np.float64)
+        self.var = state["var"].numpy().astype(np.float64)
+        self.count = float(state["count"])
+
+
+class ObsNormalizer:
+    """(obs - mean) / sqrt(var + eps), clipped; the identity when disabled."""
+
+    def __init__(self, shape: tuple[int, ...], enabled: bool = True, clip: float = 10.0):
+        self.enabled = enabled
+        self.clip = clip
+        self.rms = RunningMeanStd(shape)
+
+    def update(self, obs: np.ndarray) -> None:
+        if self.enabled:
+            self.rms.update(obs)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, np.float32)
+        if not self.enabled:
+            return obs
+        out = (obs - self.rms.mean) / np.sqrt(self.rms.var + 1e-8)
+        return np.clip(out, -self.clip, self.clip).astype(np.float32)
+
+    def state_dict(self) -> dict:
+        return {"enabled": self.enabled, "clip": float(self.clip), "rms": self.rms.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.enabled = bool(state["enabled"])
+        self.clip = float(state["clip"])
+        self.rms.load_state_dict(state["rms"])
+
+
+class RewardScaler:
+    """Divides rewards by the running std of the discounted return (SB3 VecNormalize's
+    norm_reward): keeps value targets O(1) whatever the reward scale."""
+
+    def __init__(self, num_envs: int, gamma: float, enabled: bool = False, clip: float = 10.0):
+        self.enabled = enabled
+        self.gamma = gamma
+        self.clip = clip
+        self.rms = RunningMeanStd(())
+        self.returns = np.zeros(num_envs, np.float64)
+
+    def __call__(self, rewards: np.ndarray, dones: np.ndarray, update: bool = True) -> np.ndarray:
+        rewards = np.asarray(rewards, np.float64)
+        if not self.enabled:
+            return rewards.astype(np.float32)
+        if update:
+            self.returns = self.returns * self.gamma + rewards
+            self.rms.update(self.returns)
+            self.returns[np.asarray(dones, bool)] = 0.0
+        return np.clip(rewards / np.sqrt(self.rms.var + 1e-8), -self.clip, self.clip).astype(np.float32)
+
+    def state_dict(self) -> dict:
+        return {"enabled": self.enabled, "rms": self.rms.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.enabled = bool(state["enabled"])
+        self.rms.load_state_dict(state["rms"])

@@ -1,0 +1,128 @@
+"""Rollout collection, behind one small interface so that another collector (e.g. a Ray
+one, with remote env workers) can replace the Gymnasium vector-env one without touching
+the algorithms.
+
+A collector steps `num_envs` environments with actions from an `act` callable and returns a
+:class:`Rollout` of raw observations. Time-limit truncation is kept apart from termination,
+and `next_obs` holds the true s_{t+1} (the final observation where an episode ended), so
+the algorithms can bootstrap truncated steps from the critic.
+"""
+
+from __future__ import annotations
+
+import functools
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import gymnasium as gym
+import numpy as np
+
+
+class ActFn(Protocol):
+    def __call__(self, obs: np.ndarray, episode_start: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """obs (N, obs_dim) raw; episode_start (N,) bool: a new episode begins at this obs.
+        Returns (actions as sampled, actions sent to the env, per-env extras to store)."""
+
+
+@dataclass
+class Episode:
+    ret: float
+    length: int
+    env_index: int
+
+
+@dataclass
+class Rollout:
+    obs: np.ndarray  # (T, N, obs_dim) raw observation s_t at which a_t was taken
+    actions: np.ndarray  # (T, N, ...) a_t as sampled (unclipped)
+    rewards: np.ndarray  # (T, N) float32, raw
+    terminated: np.ndarray  # (T, N) bool: s_{t+1} is terminal (no bootstrap)
+    truncated: np.ndarray  # (T, N) bool: time limit; bootstrap from next_obs
+    next_obs: np.ndarray  # (T, N, obs_dim) the true s_{t+1}
+    last_obs: np.ndarray  # (N, obs_dim) the observation the next rollout starts from
+    extras: dict[str, np.ndarray] = field(default_factory=dict)  # (T, N, ...) from act
+    episodes: list[Episode] = field(default_factory=list)  # completed during this rollout
+
+    @property
+    def dones(self) -> np.ndarray:
+        return self.terminated | self.truncated
+
+
+class Collector(ABC):
+    num_envs: int
+    observation_space: gym.spaces.Box
+    action_space: gym.Space
+
+    @abstractmethod
+    def collect(self, act: ActFn, n_steps: int) -> Rollout: ...
+
+    def close(self) -> None:  # pragma: no cover - trivial
+        pass
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
+    """gymnasium.make by id (an id "module:ns/Name-v0" imports its module first), with
+    non-Box observations flattened to a flat Box."""
+    env = gym.make(env_id, **(env_kwargs or {}))
+    if not isinstance(env.observation_space, gym.spaces.Box) or len(env.observation_space.shape) != 1:
+        env = gym.wrappers.FlattenObservation(env)
+    return env
+
+
+class VectorEnvCollector(Collector):
+    """Gymnasium vector env (sync or async) in SAME_STEP autoreset mode: on a done step the
+    returned observation is already the reset one and `info["final_obs"]` the final one."""
+
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any] | None, num_envs: int, seed: int, vectorization: str = "sync"):
+        fns = [functools.partial(make_env, env_id, env_kwargs) for _ in range(num_envs)]
+        cls = gym.vector.AsyncVectorEnv if vectorization == "async" else gym.vector.SyncVectorEnv
+        self.envs = cls(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+        self.num_envs = num_envs
+        self.observation_space = self.envs.single_observation_space
+        self.action_space = self.envs.single_action_space
+        self.action_space.seed(seed)
+        self._obs, _ = self.envs.reset(seed=seed)
+        self._episode_start = np.ones(num_envs, bool)
+        self._ep_return = np.zeros(num_envs, np.float64)
+        self._ep_length = np.zeros(num_envs, np.int64)
+
+    def collect(self, act: ActFn, n_steps: int) -> Rollout:
+        n, obs_shape = self.num_envs, self.observation_space.shape
+        obs_buf = np.zeros((n_steps, n, *obs_shape), np.float32)
+        next_buf = np.zeros_like(obs_buf)
+        rew = np.zeros((n_steps, n), np.float32)
+        term = np.zeros((n_steps, n), bool)
+        trunc = np.zeros((n_steps, n), bool)
+        actions_buf = None
+        extras: dict[str, np.ndarray] = {}
+        episodes: list[Episode] = []
+        for t in range(n_steps):
+            obs_buf[t] = self._obs
+            actions, env_actions, ex = act(self._obs, self._episode_start)
+            if actions_buf is None:
+                actions_buf = np.zeros((n_steps, *np.shape(actions)), np.asarray(actions).dtype)
+                extras = {k: np.zeros((n_steps, *np.shape(v)), np.asarray(v).dtype) for k, v in ex.items()}
+            actions_buf[t] = actions
+            for k, v in ex.items():
+                extras[k][t] = v
+            obs, r, te, tr, info = self.envs.step(env_actions)
+            rew[t], term[t], trunc[t] = r, te, tr
+            done = te | tr
+            next_obs = np.array(obs, np.float32, copy=True)
+            if done.any():
+                for i in np.flatnonzero(done):
+                    next_obs[i] = info["final_obs"][i]
+            next_buf[t] = next_obs
+            self._ep_return += r
+            self._ep_length += 1
+            for i in np.flatnonzero(done):
+                episodes.append(Episode(float(self._ep_return[i]), int(self._ep_length[i]), int(i)))
+            self._ep_return[done] = 0.0
+            self._ep_length[done] = 0
+            self._obs = obs
+            self._episode_start = done
+        return Rollout(obs_buf, actions_buf, rew, term, trunc, next_buf, np.array(self._obs, np.float32, copy=True), extras, episodes)
+
+    def close(self) -> None:
+        self.envs.close()
