@@ -1,0 +1,246 @@
+"""The car: a dynamic pymunk body with a simple tyre model (SI units throughout).
+
+Per physics sub-step (:meth:`Car.substep`):
+
+- steering moves towards the commanded angle at most ``steer_rate`` rad/s, up to ``max_steer``;
+- throttle in (0, 1] drives (force limited by ``max_drive_force`` and ``max_power``); a
+  negative throttle brakes while the car rolls forward and then reverses (up to
+  ``max_reverse_speed``); braking never reverses the direction of travel by itself;
+- aerodynamic drag ``drag * v|v|`` and rolling resistance ``rolling * m * g``;
+- lateral tyre friction: an impulse at each axle cancels the wheel's sideways velocity
+  (a 2x2 solve, so the car follows the bicycle-model line) as long as it stays inside the
+  axle's grip budget ``mu * friction * N_axle * dt`` (a friction circle shared with the
+  longitudinal force); beyond it the impulse is clipped and the car skids.
+
+Positive steering turns left (counter-clockwise: the world's y axis points up).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import pymunk
+
+G = 9.81
+
+#: collision categories (pymunk ShapeFilter bits)
+CAT_WALL = 0b0001
+CAT_OBSTACLE = 0b0010
+CAT_CAR = 0b0100
+#: collision types
+COLL_CAR = 1
+COLL_STATIC = 2
+
+
+@dataclass(frozen=True)
+class CarParams:
+    """Physical parameters of the car (a mid-size saloon)."""
+
+    length: float = 4.5  # m, body length
+    width: float = 1.8  # m, body width
+    mass: float = 1400.0  # kg
+    wheelbase: float = 2.7  # m
+    cg_to_front: float = 1.3  # m, centre of mass to front axle (rear: wheelbase - this)
+    max_steer: float = math.radians(30.0)  # rad, road-wheel angle at full lock
+    steer_rate: float = math.radians(90.0)  # rad/s, steering rate limit
+    max_drive_force: float = 7000.0  # N at the wheels, low speed
+    max_power: float = 90_000.0  # W
+    max_brake_force: float = 13_000.0  # N
+    max_reverse_force: float = 4000.0  # N
+    max_reverse_speed: float = 8.0  # m/s
+    mu: float = 1.0  # tyre-road friction coefficient on dry asphalt (times `friction`)
+    drag: float = 0.42  # N/(m/s)^2: 0.5 * rho * Cd * A
+    rolling: float = 0.015  # rolling-resistance coefficient
+    max_speed: float = 50.0  # m/s, hard cap (guards the physics against tunnelling)
+    wall_friction: float = 0.5
+    elasticity: float = 0.2
+
+    @property
+    def cg_to_rear(self) -> float:
+        return self.wheelbase - self.cg_to_front
+
+
+class Car:
+    """A pymunk car in ``space``; call :meth:`set_controls` then :meth:`substep` (which also
+    steps the space) once per physics sub-step."""
+
+    def __init__(self, space: pymunk.Space, params: CarParams | None = None, friction: float = 1.0, group: int = 1):
+        self.p = p = params or CarParams()
+        self.space = space
+        self.friction = float(friction)
+        self.group = group
+        self.moment = pymunk.moment_for_box(p.mass, (p.length, p.width)) * 1.1
+        self.body: pymunk.Body | None = None
+        self.shape: pymunk.Poly | None = None
+        self.steer = 0.0  # rad, current road-wheel angle
+        self.steer_cmd = 0.0  # in [-1, 1]
+        self.throttle = 0.0  # in [-1, 1]
+        self._recompute()
+        self.reset(0.0, 0.0, 0.0)
+
+    def _recompute(self) -> None:
+        p = self.p
+        self.mu_eff = p.mu * self.friction
+        m = p.mass
+        self.n_front = m * G * p.cg_to_rear / p.wheelbase
+        self.n_rear = m * G * p.cg_to_front / p.wheelbase
+        self.inv_m = 1.0 / m
+        self.inv_i = 1.0 / self.moment
+
+    def set_friction(self, friction: float) -> None:
+        self.friction = float(friction)
+        self._recompute()
+
+    def reset(self, x: float, y: float, heading: float, speed: float = 0.0) -> None:
+        """Place a fresh body at ``(x, y)`` facing ``heading`` (a new body, so no contact
+        state carries over between episodes)."""
+        p = self.p
+        if self.body is not None:
+            self.space.remove(self.body, self.shape)
+        body = pymunk.Body(p.mass, self.moment)
+        body.position = (x, y)
+        body.angle = heading
+        body.velocity = (speed * math.cos(heading), speed * math.sin(heading))
+        shape = pymunk.Poly.create_box(body, (p.length, p.width), radius=0.0)
+        shape.friction = p.wall_friction
+        shape.elasticity = p.elasticity
+        shape.collision_type = COLL_CAR
+        shape.filter = pymunk.ShapeFilter(group=self.group, categories=CAT_CAR)
+        self.space.add(body, shape)
+        self.body, self.shape = body, shape
+        self.steer = 0.0
+        self.steer_cmd = 0.0
+        self.throttle = 0.0
+
+    def set_controls(self, steer_cmd: float, throttle: float) -> None:
+        self.steer_cmd = steer_cmd
+        self.throttle = throttle
+
+    def substep(self, dt: float) -> None:
+        """Apply steering, drive, drag and tyre impulses for ``dt`` seconds, then step the space."""
+        p = self.p
+        body = self.body
+        # steering with a rate limit
+        target = self.steer_cmd * p.max_steer
+        ds = target - self.steer
+        lim = p.steer_rate * dt
+        if ds > lim:
+            ds = lim
+        elif ds < -lim:
+            ds = -lim
+        steer = self.steer + ds
+        self.steer = steer
+
+        ang = body.angle
+        vx, vy = body.velocity
+        w = body.angular_velocity
+        c = math.cos(ang)
+        s = math.sin(ang)
+        v_long = vx * c + vy * s
+
+        # longitudinal force
+        mu_mg = self.mu_eff * p.mass * G
+        th = self.throttle
+        f = 0.0
+        if th > 0.0:
+            if v_long < -0.5:  # rolling backwards: brake
+                f = th * p.max_brake_force
+            else:
+                f = th * min(p.max_drive_force, p.max_power / max(v_long, 1.0))
+        elif th < 0.0:
+            if v_long > 0.5:  # rolling forwards: brake
+                f = th * p.max_brake_force
+            elif v_long > -p.max_reverse_speed:
+                f = th * p.max_reverse_force
+        if f > mu_mg:
+            f = mu_mg
+        elif f < -mu_mg:
+            f = -mu_mg
+        f_used = f
+        # resistances (oppose motion)
+        f -= p.drag * v_long * abs(v_long)
+        if v_long > 0.0:
+            f -= p.rolling * p.mass * G
+        elif v_long < 0.0:
+            f += p.rolling * p.mass * G
+        dv = f * self.inv_m * dt
+        braking = (th > 0.0 and v_long < -0.5) or (th < 0.0 and v_long > 0.5) or th == 0.0
+        if v_long != 0.0 and (v_long + dv) * v_long < 0.0 and (braking or abs(f_used) < 1e-9):
+            dv = -v_long  # brakes and resistances stop the car, they do not reverse it
+        vx += dv * c
+        vy += dv * s
+
+        # lateral tyre impulses (front wheel at angle ang+steer, rear along the body)
+        grip = 1.0 - (f_used / mu_mg) ** 2
+        grip = math.sqrt(grip) if grip > 0.0 else 0.0
+        a = p.cg_to_front
+        b = p.cg_to_rear
+        cf = math.cos(ang + steer)
+        sf = math.sin(ang + steer)
+        nfx, nfy = -sf, cf  # front lateral unit
+        nrx, nry = -s, c  # rear lateral unit
+        rfx, rfy = a * c, a * s  # front axle offset
+        rrx, rry = -b * c, -b * s
+        # velocities of the axle points
+        ufx = vx - w * rfy
+        ufy = vy + w * rfx
+        urx = vx - w * rry
+        ury = vy + w * rrx
+        uf = ufx * nfx + ufy * nfy
+        ur = urx * nrx + ury * nry
+        crf = rfx * nfy - rfy * nfx
+        crr = rrx * nry - rry * nrx
+        im, ii = self.inv_m, self.inv_i
+        kff = im + crf * crf * ii
+        krr = im + crr * crr * ii
+        kfr = (nfx * nrx + nfy * nry) * im + crf * crr * ii
+        det = kff * krr - kfr * kfr
+        jf = (-uf * krr + ur * kfr) / det
+        jr = (-ur * kff + uf * kfr) / det
+        bf = self.mu_eff * self.n_front * dt * grip
+        br = self.mu_eff * self.n_rear * dt * grip
+        if jf > bf or jf < -bf or jr > br or jr < -br:
+            jf = max(-bf, min(bf, jf))
+            jr = max(-br, min(br, (-ur - kfr * jf) / krr))
+            jf = max(-bf, min(bf, (-uf - kfr * jr) / kff))
+        vx += (jf * nfx + jr * nrx) * im
+        vy += (jf * nfy + jr * nry) * im
+        w += (crf * jf + crr * jr) * ii
+
+        sp2 = vx * vx + vy * vy
+        if sp2 > p.max_speed * p.max_speed:
+            k = p.max_speed / math.sqrt(sp2)
+            vx *= k
+            vy *= k
+        body.velocity = (vx, vy)
+        body.angular_velocity = w
+        self.space.step(dt)
+
+    # -- state -------------------------------------------------------------------------
+    @property
+    def position(self) -> tuple[float, float]:
+        x, y = self.body.position
+        return x, y
+
+    @property
+    def heading(self) -> float:
+        return self.body.angle
+
+    @property
+    def speed(self) -> float:
+        """Signed speed along the car's heading, m/s."""
+        vx, vy = self.body.velocity
+        a = self.body.angle
+        return vx * math.cos(a) + vy * math.sin(a)
+
+    @property
+    def lateral_speed(self) -> float:
+        """Sideways speed (left positive), m/s: non-zero when the car slides."""
+        vx, vy = self.body.velocity
+        a = self.body.angle
+        return -vx * math.sin(a) + vy * math.cos(a)
+
+    def corners(self) -> list[tuple[float, float]]:
+        """World coordinates of the body's 4 corners."""
+        return [tuple(self.body.local_to_world(v)) for v in self.shape.get_vertices()]

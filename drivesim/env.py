@@ -1,0 +1,543 @@
+"""The Gymnasium environments: ``drivesim/Track-v0`` and ``drivesim/RandomTrack-v0``."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+import pymunk
+from gymnasium import spaces
+
+from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC, Car, CarParams
+from .sensors import RaySensor
+from .tracks import Track, TrackError, generate_track, load_track, parse_obstacles
+
+__all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
+
+#: wall segments are this thick (their inner surface lies exactly on the track edge), metres
+WALL_RADIUS = 0.5
+
+
+@dataclass
+class EnvConfig:
+    """Settings of a drivesim env; every field is a keyword argument of ``gymnasium.make``.
+
+    SI units: metres, seconds; angles in degrees where noted.
+    """
+
+    track: Any = "oval"
+    """Built-in track name, path to a ``.toml`` track file, a :class:`drivesim.tracks.Track`,
+    or ``"random:SEED"``. Ignored by ``RandomTrack-v0`` (which draws one at every reset)."""
+    obstacles: Any = None
+    """Extra box obstacles, a list of tables in the track-file format (``x, y`` or ``s, offset``;
+    ``length, width, angle``)."""
+    start: Any = None
+    """Start pose override: ``(x, y, heading_degrees)`` or ``{"x":, "y":, "heading":}``."""
+    friction: float = 1.0
+    """Tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice)."""
+    sensor_noise: float = 0.0
+    """Standard deviation of the Gaussian noise added to each ray distance, metres."""
+    sensor_dropout: float = 0.0
+    """Probability that a ray reads maximum range at a step."""
+    num_rays: int = 16
+    """Number of range rays."""
+    fov: float = 240.0
+    """Field of view of the rays, degrees, centred on the heading (360 = all round)."""
+    ray_range: float = 50.0
+    """Ray length, metres (the normalising constant of the ray readings)."""
+    max_steps: int = 2000
+    """Truncation after this many policy steps."""
+    physics_hz: float = 60.0
+    """Physics rate (sub-steps per second); a whole multiple of ``policy_hz``."""
+    policy_hz: float = 20.0
+    """Policy (action) rate, steps per second; also the render frame rate."""
+    terminate_on_collision: bool = True
+    """End the episode when the car touches a wall or obstacle."""
+    collision_penalty: float = 10.0
+    """Reward subtracted for each new contact with a wall or obstacle."""
+    progress_reward: float = 100.0
+    """Reward for driving one full track length forward (scaled per metre of progress)."""
+    time_penalty: float = 0.0
+    """Reward subtracted at every step."""
+    start_noise: float = 1.0
+    """Scale of the random start perturbation drawn at reset: up to +-0.5 m sideways and +-3
+    degrees of heading at 1.0; 0 starts exactly at the start pose."""
+    render_mode: str | None = None
+    """``None`` or ``"rgb_array"``."""
+    render_size: Any = 400
+    """Frame size in pixels: an int (square) or ``(width, height)``; even numbers suit video."""
+    render_view: str = "track"
+    """``"track"`` (the whole track) or ``"chase"`` (follows the car, heading up)."""
+    track_seed_range: Any = (0, 1_000_000)
+    """``RandomTrack-v0`` only: generator seeds are drawn from ``[low, high)``."""
+
+    @classmethod
+    def from_kwargs(cls, kwargs: Mapping[str, Any]) -> "EnvConfig":
+        names = [f.name for f in fields(cls)]
+        for key in kwargs:
+            if key not in names:
+                raise TypeError(f"drivesim: unknown keyword argument {key!r} (valid: {', '.join(names)})")
+        cfg = cls(**kwargs)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        def bad(key: str, why: str) -> ValueError:
+            return ValueError(f"drivesim: {key}={getattr(self, key)!r}: {why}")
+
+        def number(key: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False) -> None:
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+                raise bad(key, "must be a finite number")
+            if lo is not None and (v < lo or (lo_open and v == lo)):
+                raise bad(key, f"must be {'>' if lo_open else '>='} {lo:g}")
+            if hi is not None and v > hi:
+                raise bad(key, f"must be <= {hi:g}")
+            setattr(self, key, float(v))
+
+        def integer(key: str, lo: int) -> None:
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+                raise bad(key, "must be an integer")
+            if v < lo:
+                raise bad(key, f"must be >= {lo}")
+            setattr(self, key, int(v))
+
+        number("friction", 0.0, lo_open=True)
+        number("sensor_noise", 0.0)
+        number("sensor_dropout", 0.0, 1.0)
+        integer("num_rays", 1)
+        number("fov", 0.0, 360.0, lo_open=True)
+        number("ray_range", 0.0, lo_open=True)
+        integer("max_steps", 1)
+        number("physics_hz", 0.0, lo_open=True)
+        number("policy_hz", 0.0, lo_open=True)
+        ratio = self.physics_hz / self.policy_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise bad("physics_hz", f"must be a whole multiple of policy_hz={self.policy_hz:g}")
+        if not isinstance(self.terminate_on_collision, (bool, np.bool_)):
+            raise bad("terminate_on_collision", "must be True or False")
+        number("collision_penalty")
+        number("progress_reward")
+        number("time_penalty")
+        number("start_noise", 0.0)
+        if self.render_mode not in (None, "rgb_array"):
+            raise bad("render_mode", "must be None or 'rgb_array'")
+        rs = self.render_size
+        if isinstance(rs, (int, np.integer)) and not isinstance(rs, bool):
+            rs = (int(rs), int(rs))
+        if (not isinstance(rs, (tuple, list)) or len(rs) != 2
+                or not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) and 16 <= v <= 4096 for v in rs)):
+            raise bad("render_size", "must be an int or (width, height), each 16..4096 pixels")
+        self.render_size = (int(rs[0]), int(rs[1]))
+        if self.render_view not in ("track", "chase"):
+            raise bad("render_view", "must be 'track' or 'chase'")
+        tsr = self.track_seed_range
+        if (not isinstance(tsr, (tuple, list)) or len(tsr) != 2 or not all(isinstance(v, (int, np.integer)) for v in tsr)
+                or not 0 <= tsr[0] < tsr[1]):
+            raise bad("track_seed_range", "must be (low, high) integers with 0 <= low < high")
+        self.track_seed_range = (int(tsr[0]), int(tsr[1]))
+        if not (self.track is None or isinstance(self.track, (str, os.PathLike, Track))):
+            raise bad("track", "must be a built-in name, a path to a .toml file, a Track, or 'random:SEED'")
+
+
+class DriveEnv(gym.Env):
+    """A top-down car on a closed track, driven by steering and throttle, seeing by range rays.
+
+    The car is a pymunk rigid body of a real car's size and mass (4.5 m x 1.8 m, 1400 kg) with
+    a bicycle tyre model (lateral grip budget ``mu * friction * m * g``, skids beyond it), drag
+    and rolling resistance; see :mod:`drivesim.car`. SI units throughout.
+
+    ## Action space
+
+    ``Box(-1, 1, (2,), float32)``:
+
+    | index | action   | meaning                                                                      |
+    |-------|----------|------------------------------------------------------------------------------|
+    | 0     | steering | -1 full right ... +1 full left (30 degrees, rate-limited to 90 degrees/s)    |
+    | 1     | throttle | +1 full drive; negative brakes while rolling forward, then reverses         |
+
+    Out-of-range actions are clipped; NaN or infinite actions raise ``ValueError``.
+
+    ## Observation space
+
+    ``Box(float32)`` of shape ``(num_rays + 3,)``:
+
+    | index          | observation                                                         | range   |
+    |----------------|---------------------------------------------------------------------|---------|
+    | 0..num_rays-1  | ray distance / ``ray_range`` (rays over ``fov``, right to left)      | [0, 1]  |
+    | num_rays       | signed forward speed / 50 m/s                                       | [-1, 1] |
+    | num_rays + 1   | steering angle / 30 degrees                                         | [-1, 1] |
+    | num_rays + 2   | heading relative to the track direction / pi (+ = pointing left)    | [-1, 1] |
+
+    ## Reward
+
+    ``progress_reward * (metres of progress along the centreline) / track length`` per step
+    (a full lap forward earns ``progress_reward``, default 100; driving backwards earns the
+    negative; spinning in place earns about 0), minus ``collision_penalty`` for each new
+    contact with a wall or obstacle, minus ``time_penalty`` per step.
+
+    ## Episode end
+
+    * terminated: the car touches a wall or obstacle (if ``terminate_on_collision``, the
+      default), or leaves the track corridor / the world (always; counted as a collision);
+    * truncated: after ``max_steps`` steps.
+
+    ## Info (at reset and every step)
+
+    ``laps`` (int), ``lap_progress`` (0..1), ``lap_time`` (s, current lap), ``lap_times``
+    (list of s), ``collisions`` (int, cumulative), ``speed`` (m/s, signed), ``clearance`` (m,
+    approximate distance from the car's outline to the nearest wall/obstacle), ``progress``
+    (m along the centreline, signed, cumulative), ``time`` (simulated s), ``track`` (name).
+
+    A lap counts when the cumulative progress passes another full track length, so driving
+    back and forth over the start line never counts a lap.
+
+    ## Arguments
+
+    See :class:`EnvConfig`: ``track``, ``obstacles``, ``start``, ``friction``,
+    ``sensor_noise``, ``sensor_dropout``, ``num_rays``, ``fov``, ``ray_range``,
+    ``max_steps``, ``physics_hz`` (60), ``policy_hz`` (20), ``terminate_on_collision``,
+    ``collision_penalty``, ``progress_reward``, ``time_penalty``, ``start_noise``,
+    ``render_mode``, ``render_size``, ``render_view``. Unknown keywords raise ``TypeError``,
+    bad values ``ValueError`` naming the key.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    _random_track = False
+
+    def __init__(self, **kwargs: Any):
+        self.config = cfg = EnvConfig.from_kwargs(kwargs)
+        self.metadata = {**type(self).metadata, "render_fps": cfg.policy_hz}
+        self.render_mode = cfg.render_mode
+        self.car_params = CarParams()
+        self.substeps = int(round(cfg.physics_hz / cfg.policy_hz))
+        self.dt = 1.0 / cfg.physics_hz
+        self.step_dt = self.substeps * self.dt
+        n = cfg.num_rays
+        self._obs_dim = n + 3
+        low = np.concatenate([np.zeros(n), -np.ones(3)]).astype(np.float32)
+        high = np.ones(n + 3, dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self._renderer = None
+        self.track: Track | None = None
+        self.space: pymunk.Space | None = None
+        if not self._random_track:
+            try:
+                track = load_track(cfg.track if cfg.track is not None else "oval")
+            except TrackError:
+                raise
+            self._build_world(track)
+        self._needs_reset = True
+
+    # -- world -------------------------------------------------------------------------
+    def _build_world(self, track: Track) -> None:
+        cfg = self.config
+        extra = parse_obstacles(cfg.obstacles, track, "obstacles (env keyword)") if cfg.obstacles else []
+        if extra:
+            track = track.with_obstacles(extra)
+        if cfg.start is not None:
+            track = dataclasses.replace(track)
+            from .tracks import _parse_start
+
+            track.start = _parse_start("start (env keyword)", cfg.start)
+        self.track = track
+        self.obstacles = list(track.obstacles)
+        space = pymunk.Space()
+        space.iterations = 10
+        static = space.static_body
+        left, right = track.edges(track.half_width + WALL_RADIUS)
+        shapes = []
+        wall_filter = pymunk.ShapeFilter(categories=CAT_WALL)
+        for edge in (left, right):
+            nxt = np.roll(edge, -1, axis=0)
+            for a, b in zip(edge.tolist(), nxt.tolist()):
+                seg = pymunk.Segment(static, a, b, WALL_RADIUS)
+                seg.friction = 0.5
+                seg.elasticity = 0.2
+                seg.collision_type = COLL_STATIC
+                seg.filter = wall_filter
+                shapes.append(seg)
+        ob_filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE)
+        for ob in self.obstacles:
+            poly = pymunk.Poly(static, [tuple(p) for p in ob.corners().tolist()])
+            poly.friction = 0.5
+            poly.elasticity = 0.2
+            poly.collision_type = COLL_STATIC
+            poly.filter = ob_filter
+            shapes.append(poly)
+        space.add(*shapes)
+        space.on_collision(COLL_CAR, COLL_STATIC, begin=self._on_contact)
+        self.space = space
+        self.car = Car(space, self.car_params, friction=cfg.friction, group=1)
+        self.sensor = RaySensor(space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1)
+        # centreline as plain lists for the per-step projection
+        self._cx = track.centerline[:, 0].tolist()
+        self._cy = track.centerline[:, 1].tolist()
+        self._tx = track.tangents[:, 0].tolist()
+        self._ty = track.tangents[:, 1].tolist()
+        self._sl = track.seg_len.tolist()
+        self._s0 = track.cum_s[:-1].tolist()
+        self._hd = track.headings.tolist()
+        self._nseg = len(self._cx)
+        max_move = self.car_params.max_speed * self.step_dt
+        self._window = int(math.ceil(max_move / float(track.seg_len.min()))) + 2
+        self._bounds = track.bounds(margin=10.0)
+        self._corridor = track.half_width + 2.0
+        if self._renderer is not None:
+            self._renderer.set_track(track)
+
+    def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        self._contacts += 1
+
+    # -- gym API -----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        if self._random_track:
+            lo, hi = self.config.track_seed_range
+            self.track_seed = int(self.np_random.integers(lo, hi))
+            self._build_world(generate_track(self.track_seed))
+        track = self.track
+        x, y, h = track.start_pose
+        k = self.config.start_noise
+        if k > 0:
+            i0, _, _ = track.project(x, y)
+            nx, ny = track.normals[i0]
+            off = float(self.np_random.uniform(-0.5, 0.5)) * k
+            x, y = x + off * nx, y + off * ny
+            h += math.radians(float(self.np_random.uniform(-3.0, 3.0)) * k)
+        self.car.reset(x, y, h)
+        self._contacts = 0
+        seg, s, _ = track.project(x, y)
+        self._seg = seg
+        self._s = s
+        self._hd_now = self._hd[seg]
+        self._progress = 0.0
+        self._laps = 0
+        self._lap_times: list[float] = []
+        self._lap_start = 0.0
+        self._time = 0.0
+        self._steps = 0
+        self._collisions = 0
+        self._needs_reset = False
+        self._trail = [(x, y)]
+        self._last_rays = None
+        obs, clearance = self._observe(x, y, h, None)
+        return obs, self._info(0.0, clearance)
+
+    def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("drivesim: call reset() before step() (the episode has ended or not begun)")
+        try:
+            steer = float(action[0])
+            throttle = float(action[1])
+            n = len(action)
+        except (TypeError, IndexError, ValueError):
+            raise ValueError(f"drivesim: action must be [steering, throttle], got {action!r}") from None
+        if n != 2:
+            raise ValueError(f"drivesim: action must have 2 elements [steering, throttle], got {n}: {action!r}")
+        if not (math.isfinite(steer) and math.isfinite(throttle)):
+            raise ValueError(f"drivesim: action must be finite, got {action!r}")
+        steer = -1.0 if steer < -1.0 else (1.0 if steer > 1.0 else steer)
+        throttle = -1.0 if throttle < -1.0 else (1.0 if throttle > 1.0 else throttle)
+        car = self.car
+        car.steer_cmd = steer
+        car.throttle = throttle
+        self._contacts = 0
+        dt = self.dt
+        for _ in range(self.substeps):
+            car.substep(dt)
+        self._steps += 1
+        self._time = self._steps * self.step_dt
+        body = car.body
+        x, y = body.position
+        ang = body.angle
+        cfg = self.config
+
+        out = not (math.isfinite(x) and math.isfinite(y) and math.isfinite(ang))
+        lat = 0.0
+        if not out:
+            lat = self._project(x, y)
+            b = self._bounds
+            out = lat > self._corridor or x < b[0] or y < b[1] or x > b[2] or y > b[3]
+        delta = 0.0
+        if not out:
+            s_new = self._s_now
+            L = self.track.length
+            delta = s_new - self._s
+            if delta > L / 2:
+                delta -= L
+            elif delta < -L / 2:
+                delta += L
+            self._s = s_new
+            self._progress += delta
+            if self._progress >= (self._laps + 1) * L:
+                self._laps += 1
+                self._lap_times.append(round(self._time - self._lap_start, 6))
+                self._lap_start = self._time
+        hits = self._contacts
+        if out:
+            hits = max(hits, 1)
+            self._place_safely()
+            x, y = self.car.body.position
+            ang = self.car.body.angle
+        self._collisions += hits
+        reward = cfg.progress_reward * delta / self.track.length - cfg.collision_penalty * hits - cfg.time_penalty
+        terminated = bool(out or (hits > 0 and cfg.terminate_on_collision))
+        truncated = (not terminated) and self._steps >= cfg.max_steps
+        if terminated or truncated:
+            self._needs_reset = True
+        if self.render_mode is not None:
+            self._trail.append((x, y))
+        obs, clearance = self._observe(x, y, ang, 0.0 if hits else None)
+        return obs, float(reward), terminated, truncated, self._info(car.speed, clearance)
+
+    def _place_safely(self) -> None:
+        """After a non-finite state or an escape from the track: put the car back on the
+        centreline at its last known position, stopped (the episode then terminates)."""
+        x, y, h = self.track.point_at(self._s)
+        body = self.car.body
+        body.position = (x, y)
+        body.angle = h
+        body.velocity = (0.0, 0.0)
+        body.angular_velocity = 0.0
+        self.space.reindex_shapes_for_body(body)
+
+    def _project(self, x: float, y: float) -> float:
+        """Project onto the centreline segments near the last one; sets ``_seg``, ``_s_now``,
+        ``_hd_now``; returns the absolute lateral distance."""
+        cx, cy, tx, ty, sl = self._cx, self._cy, self._tx, self._ty, self._sl
+        n = self._nseg
+        w = self._window
+        best = 1e18
+        bi = self._seg
+        bt = 0.0
+        for j in range(self._seg - w, self._seg + w + 1):
+            i = j % n
+            dx = x - cx[i]
+            dy = y - cy[i]
+            t = dx * tx[i] + dy * ty[i]
+            if t < 0.0:
+                t = 0.0
+            elif t > sl[i]:
+                t = sl[i]
+            ex = dx - t * tx[i]
+            ey = dy - t * ty[i]
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best = d2
+                bi = i
+                bt = t
+        dist = math.sqrt(best)
+        if dist > self.track.half_width + 1.0:  # lost: full search (rare)
+            bi, s, lat = self.track.project(x, y)
+            bt = s - self._s0[bi]
+            dist = abs(lat)
+        self._seg = bi
+        self._s_now = self._s0[bi] + bt
+        self._hd_now = self._hd[bi]
+        return dist
+
+    def _observe(self, x: float, y: float, ang: float, clearance: float | None):
+        cfg = self.config
+        rays = self.sensor.cast(x, y, ang)
+        r = cfg.ray_range
+        if cfg.sensor_noise > 0.0 or cfg.sensor_dropout > 0.0:
+            arr = np.asarray(rays)
+            if cfg.sensor_noise > 0.0:
+                arr = np.clip(arr + self.np_random.normal(0.0, cfg.sensor_noise, arr.shape), 0.0, r)
+            if cfg.sensor_dropout > 0.0:
+                arr = np.where(self.np_random.random(arr.shape) < cfg.sensor_dropout, r, arr)
+            rays = arr.tolist()
+        self._last_rays = rays
+        car = self.car
+        rel = (ang - self._hd_now + math.pi) % (2 * math.pi) - math.pi
+        v = car.speed / car.p.max_speed
+        v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+        obs = np.array(rays + [0.0, 0.0, 0.0], dtype=np.float32)
+        obs[: cfg.num_rays] *= np.float32(1.0 / r)
+        obs[-3] = v
+        obs[-2] = car.steer / car.p.max_steer
+        obs[-1] = rel / math.pi
+        np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+        if clearance is None:
+            d, px, py = self.sensor.nearest(x, y, r)
+            if d >= r:
+                clearance = r
+            else:
+                ux, uy = px - x, py - y
+                nrm = math.hypot(ux, uy)
+                if nrm > 1e-9:
+                    c, s = math.cos(ang), math.sin(ang)
+                    ul = (ux * c + uy * s) / nrm
+                    ut = (-ux * s + uy * c) / nrm
+                    hsupport = abs(ul) * car.p.length / 2 + abs(ut) * car.p.width / 2
+                else:
+                    hsupport = 0.0
+                clearance = d - hsupport if d > hsupport else 0.0
+        return obs, clearance
+
+    def _info(self, speed: float, clearance: float) -> dict[str, Any]:
+        L = self.track.length
+        lp = self._progress / L - self._laps
+        return {
+            "laps": self._laps,
+            "lap_progress": 0.0 if lp < 0.0 else (1.0 if lp > 1.0 else lp),
+            "lap_time": round(self._time - self._lap_start, 6),
+            "lap_times": list(self._lap_times),
+            "collisions": self._collisions,
+            "speed": speed,
+            "clearance": clearance,
+            "progress": self._progress,
+            "time": round(self._time, 6),
+            "track": self.track.name,
+        }
+
+    # -- rendering ---------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("drivesim: render() called with render_mode=None; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from .render import Renderer
+
+            self._renderer = Renderer(self.config.render_size, self.config.render_view)
+            self._renderer.set_track(self.track)
+        return self._renderer.draw(self)
+
+    def close(self):
+        self._renderer = None
+
+    # -- convenience -------------------------------------------------------------------
+    @property
+    def car_state(self) -> dict[str, float]:
+        """``x, y, heading`` (rad), ``speed`` (m/s, signed), ``steer`` (rad) of the car."""
+        car = self.car
+        x, y = car.body.position
+        return {"x": x, "y": y, "heading": car.body.angle, "speed": car.speed, "steer": car.steer}
+
+
+class RandomTrackEnv(DriveEnv):
+    """``drivesim/RandomTrack-v0``: :class:`DriveEnv` on a newly generated track at every
+    reset, from a generator seed drawn from ``self.np_random`` in ``track_seed_range``
+    (default ``[0, 1_000_000)``; held-out evaluation uses ``Track-v0`` with
+    ``track="random:SEED"`` and SEED >= 1_000_000). The current seed is ``env.track_seed``.
+    """
+
+    _random_track = True
+
+    def __init__(self, **kwargs: Any):
+        if "track" in kwargs:
+            raise TypeError("drivesim/RandomTrack-v0: 'track' is not accepted (a new track is generated at every "
+                            "reset); use drivesim/Track-v0 with track='random:SEED' for a fixed one")
+        super().__init__(**kwargs)
+        self.track_seed = None
+        lo, hi = self.config.track_seed_range
+        self._build_world(generate_track(lo))  # a world to stand on before the first reset

@@ -1,0 +1,90 @@
+"""Ray-cast range sensors and a clearance query on a pymunk space.
+
+Rays start at the car's centre and are measured from it (metres). They see every shape
+whose category is in ``mask`` (walls, obstacles, other cars) except the shapes of the
+car's own ``group``. The hot path calls Chipmunk through pymunk's cffi binding directly
+(about 2 us a ray instead of 4); if that private binding is missing it falls back to
+``Space.segment_query_first``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+
+from .car import CAT_CAR, CAT_OBSTACLE, CAT_WALL
+
+try:  # pymunk >= 6 ships a cffi binding; private, hence the fallback
+    from pymunk._chipmunk_cffi import ffi as _ffi, lib as _lib
+
+    _RAW = hasattr(_lib, "cpSpaceSegmentQueryFirst") and hasattr(_lib, "cpSpacePointQueryNearest")
+except Exception:  # pragma: no cover
+    _RAW = False
+
+ALL_CATEGORIES = 0xFFFFFFFF
+
+
+class RaySensor:
+    """``num_rays`` rays spread over ``fov`` degrees (centred on the heading; 360 = all round,
+    evenly spaced without repeating the rear ray), each ``ray_range`` metres long."""
+
+    def __init__(self, space: pymunk.Space, num_rays: int = 16, fov: float = 240.0, ray_range: float = 50.0,
+                 group: int = 1, mask: int = CAT_WALL | CAT_OBSTACLE | CAT_CAR):
+        self.space = space
+        self.num_rays = int(num_rays)
+        self.fov = float(fov)
+        self.ray_range = float(ray_range)
+        self.group = group
+        self.mask = mask
+        if self.num_rays == 1:
+            angles = np.zeros(1)
+        elif self.fov >= 360.0:
+            angles = np.radians(-180.0 + 360.0 * (np.arange(self.num_rays) + 0.5) / self.num_rays)
+        else:
+            angles = np.radians(np.linspace(-self.fov / 2, self.fov / 2, self.num_rays))
+        self.angles = angles
+        self._dirs = [(math.cos(a), math.sin(a)) for a in angles]
+        self.filter = pymunk.ShapeFilter(group=group, categories=ALL_CATEGORIES, mask=mask)
+        self.clear_filter = pymunk.ShapeFilter(group=group, categories=ALL_CATEGORIES, mask=CAT_WALL | CAT_OBSTACLE)
+        if _RAW:
+            self._info = _ffi.new("cpSegmentQueryInfo *")
+            self._pinfo = _ffi.new("cpPointQueryInfo *")
+            self._cfilter = _ffi.new("cpShapeFilter *", (group, ALL_CATEGORIES, mask))[0]
+            self._cclear = _ffi.new("cpShapeFilter *", (group, ALL_CATEGORIES, CAT_WALL | CAT_OBSTACLE))[0]
+
+    def cast(self, x: float, y: float, heading: float) -> list[float]:
+        """Distances (metres, ``ray_range`` when nothing is hit) for the car at ``(x, y, heading)``."""
+        c = math.cos(heading)
+        s = math.sin(heading)
+        r = self.ray_range
+        start = (x, y)
+        out = []
+        if _RAW:
+            q = _lib.cpSpaceSegmentQueryFirst
+            sp = self.space._space
+            info = self._info
+            filt = self._cfilter
+            for dx, dy in self._dirs:
+                q(sp, start, (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c)), 0.0, filt, info)
+                out.append(info.alpha * r)
+        else:  # pragma: no cover
+            for dx, dy in self._dirs:
+                hit = self.space.segment_query_first(start, (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c)), 0.0, self.filter)
+                out.append(hit.alpha * r if hit is not None else r)
+        return out
+
+    def nearest(self, x: float, y: float, max_distance: float) -> tuple[float, float, float]:
+        """``(distance, px, py)``: the nearest wall/obstacle surface point to ``(x, y)`` within
+        ``max_distance`` (``(max_distance, x, y)`` if none)."""
+        if _RAW:
+            info = self._pinfo
+            shape = _lib.cpSpacePointQueryNearest(self.space._space, (x, y), max_distance, self._cclear, info)
+            if shape == _ffi.NULL:
+                return max_distance, x, y
+            return info.distance, info.point.x, info.point.y
+        hit = self.space.point_query_nearest((x, y), max_distance, self.clear_filter)  # pragma: no cover
+        if hit is None:  # pragma: no cover
+            return max_distance, x, y
+        return hit.distance, hit.point.x, hit.point.y  # pragma: no cover
