@@ -1,0 +1,124 @@
+"""``drivesim render``: run one episode and write it as an H.264 mp4.
+
+    drivesim render --env drivesim/Track-v0 --track hairpins --driver reference --seed 0 --out lap.mp4
+    drivesim render --checkpoint runs/ppo/checkpoint.pt --seed 3 --out agent.mp4 --view chase
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+from drivesim_cli import CLIError
+
+DEFAULT_ENV = "drivesim/Track-v0"
+
+
+def add_render_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("render", help="render an episode to an H.264 mp4",
+                              description="Run one episode with a driver (reference, random) or a trained checkpoint "
+                                          "and write it as an H.264 mp4 at the env's frame rate.")
+    p.add_argument("--env", default=None, metavar="ID",
+                   help=f"Gymnasium id (default: the checkpoint's env, else {DEFAULT_ENV})")
+    p.add_argument("--track", default=None, metavar="NAME|FILE",
+                   help="drivesim track: built-in name, .toml file or random:SEED (default: the env's)")
+    who = p.add_mutually_exclusive_group()
+    who.add_argument("--driver", choices=["reference", "random"], default=None,
+                     help="classical reference driver or random actions (default: reference)")
+    who.add_argument("--checkpoint", default=None, metavar="PATH", help="a trained agent's checkpoint")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.add_argument("--out", default="episode.mp4", metavar="FILE.mp4", help="output file (default episode.mp4)")
+    p.add_argument("--max-steps", type=int, default=None, metavar="N", help="stop after N steps")
+    p.add_argument("--view", choices=["track", "chase"], default="track", help="camera (default track)")
+    p.add_argument("--size", type=int, default=400, metavar="PX", help="frame size in pixels, square (default 400)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p
+
+
+def _make_env(env_id: str, kwargs: dict[str, Any]):
+    import gymnasium as gym
+
+    import drivesim  # noqa: F401  (registers the drivesim ids)
+    from drivesim.tracks import TrackError
+
+    try:
+        return gym.make(env_id, **kwargs)
+    except TrackError as err:
+        raise CLIError(str(err)) from None
+    except gym.error.Error as err:
+        raise CLIError(f"cannot make env {env_id!r}: {err}") from None
+    except (TypeError, ValueError) as err:
+        raise CLIError(f"cannot make env {env_id!r}: {err}") from None
+
+
+def run(args) -> int:
+    out = args.out
+    if not out.lower().endswith(".mp4"):
+        raise CLIError(f"--out must name an .mp4 file, got {out!r}")
+    if args.size < 16 or args.size > 4096:
+        raise CLIError(f"--size must be 16..4096 pixels, got {args.size}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise CLIError(f"--max-steps must be >= 1, got {args.max_steps}")
+    policy = None
+    env_kwargs: dict[str, Any] = {}
+    env_id = args.env
+    if args.checkpoint is not None:
+        if not os.path.exists(args.checkpoint):
+            raise CLIError(f"--checkpoint {args.checkpoint!r}: no such file or directory")
+        try:
+            import agents
+        except ImportError as err:
+            raise CLIError(f"--checkpoint needs the agents package, which cannot be imported: {err}") from None
+        if not hasattr(agents, "load_policy"):
+            raise CLIError("--checkpoint: agents.load_policy is not available yet in this checkout")
+        try:
+            policy = agents.load_policy(args.checkpoint)
+        except Exception as err:  # CheckpointError and friends: a user-facing problem with the file
+            raise CLIError(f"--checkpoint {args.checkpoint!r}: {err}") from None
+        if env_id is None:
+            env_id = getattr(policy, "env_id", None)
+            env_kwargs = dict(getattr(policy, "env_kwargs", None) or {})
+    env_id = env_id or DEFAULT_ENV
+    is_drivesim = "drivesim/" in env_id
+    env_kwargs.pop("render_mode", None)
+    env_kwargs["render_mode"] = "rgb_array"
+    if is_drivesim:
+        env_kwargs["render_size"] = args.size
+        env_kwargs["render_view"] = args.view
+        if args.track is not None:
+            if "RandomTrack" in env_id:
+                raise CLIError("--track does not apply to drivesim/RandomTrack-v0 (use drivesim/Track-v0 --track random:SEED)")
+            env_kwargs["track"] = args.track
+    elif args.track is not None:
+        raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
+    env = _make_env(env_id, env_kwargs)
+
+    if policy is None:
+        driver = args.driver or "reference"
+        if driver == "reference":
+            from drivesim import DriveEnv, ReferenceDriver
+
+            if not isinstance(env.unwrapped, DriveEnv):
+                raise CLIError(f"--driver reference drives drivesim envs only, not {env_id!r} (use --driver random)")
+            policy = ReferenceDriver(env)
+        else:
+            env.action_space.seed(args.seed)
+            space = env.action_space
+            policy = lambda obs: space.sample()  # noqa: E731
+
+    from drivesim.video import record_episode
+
+    try:
+        result = record_episode(env, policy, out, seed=args.seed, progress=not args.no_progress, max_steps=args.max_steps)
+    finally:
+        env.close()
+    info = result["info"]
+    extra = ""
+    if "laps" in info:
+        laps = ", ".join(f"{t:.2f} s" for t in info.get("lap_times", []))
+        extra = f"; laps {info['laps']}" + (f" ({laps})" if laps else "") + f", collisions {info.get('collisions', 0)}"
+    print(f"wrote {out}: {result['frames']} frames at {result['fps']:g} fps ({result['codec']}), "
+          f"{result['steps']} steps, return {result['return']:.2f}{extra}")
+    return 0
