@@ -1,0 +1,136 @@
+"""Scenario and suite files: the built-in ones load, bad ones give errors naming file, field and problem."""
+
+import textwrap
+
+import pytest
+
+import scenarios
+from drivesim_cli import main
+from scenarios import ScenarioError, load_scenario
+from scenarios.registry import builtin_suite_names
+
+
+def write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+GOOD = """
+    description = "a racetrack test"
+    seeds = [0, 1]
+    [env]
+    id = "scenario/racetrack-v0"
+    [criteria]
+    max_collisions = 0
+    min_progress = 10.0
+"""
+
+
+def test_every_builtin_scenario_and_suite_loads():
+    items = scenarios.list_scenarios()
+    names = [s.name for s in items]
+    assert len(names) == len(set(names))
+    for family in ("drivesim", "highway-env"):
+        assert any(s.family == family for s in items) or family == "drivesim"
+    for s in items:
+        assert s.description and "\n" not in s.description
+        assert s.seeds
+        assert s.criteria, f"{s.name} has no success criteria"
+    assert {"highway", "merge", "roundabout", "intersection", "racetrack"} <= set(names)
+    for name in builtin_suite_names():
+        suite = scenarios.load_suite(name)
+        assert suite.scenarios
+
+
+def test_good_file_loads(tmp_path):
+    sc = load_scenario(write(tmp_path, "my-race.toml", GOOD))
+    assert sc.name == "my-race"
+    assert sc.seeds == (0, 1)
+    assert sc.criteria == {"max_collisions": 0, "min_progress": 10.0}
+    assert sc.family == "highway-env"
+    assert sc.gym_id() == "scenarios:scenario/racetrack-v0"
+
+
+@pytest.mark.parametrize(
+    "text, field, problem",
+    [
+        ('description = "x"\n[env\n', None, "invalid TOML"),
+        ('description = "x"\nseed = [0]\n[env]\nid = "scenario/racetrack-v0"\n', "seed", "did you mean 'seeds'"),
+        ('seeds = [0]\n[env]\nid = "scenario/racetrack-v0"\n', "description", "missing"),
+        ('description = "x"\nseeds = [-1]\n[env]\nid = "scenario/racetrack-v0"\n', "seeds[0]", "non-negative integer"),
+        ('description = "x"\nseeds = []\n[env]\nid = "scenario/racetrack-v0"\n', "seeds", "non-empty"),
+        ('description = "x"\n[env]\nid = "scenario/racetrack-v0"\n[criteria]\nmin_laps = "one"\n',
+         "criteria.min_laps", "non-negative integer"),
+        ('description = "x"\n[env]\nid = "scenario/racetrack-v0"\n[criteria]\nmax_colisions = 0\n',
+         "criteria.max_colisions", "did you mean 'max_collisions'"),
+        ('description = "x"\n[env]\nid = "scenario/racetrack-v0"\n[tolerances]\nlap_time = {abs = -1}\n',
+         "tolerances.lap_time.abs", "non-negative"),
+        ('description = "x"\n', "env", "missing"),
+        ('description = "x"\n[env]\nid = "scenario/nowhere-v0"\n', "env.id", "unknown highway-env scenario"),
+        ('description = "x"\n[env]\ntrack = "oval"\nfriction = -0.5\n', "env.friction", "positive number"),
+        ('description = "x"\n[env]\ntrack = "oval"\nsensor_dropout = 1.5\n', "env.sensor_dropout", "probability"),
+        ('description = "x"\n[env]\ntrack = "oval"\nfrixion = 0.5\n', "env.frixion", "did you mean 'friction'"),
+        ('description = "x"\n[env]\ntrack = "no/such/track.toml"\n', "env.track", "not found"),
+        ('description = "x"\n[env]\ntrack = "random:abc"\n', "env.track", "random:SEED"),
+        ('description = "x"\n[env]\nfriction = 0.5\n', "env.track", "missing"),
+        ('name = "Bad Name"\ndescription = "x"\n[env]\ntrack = "oval"\n', "name", "lower-case"),
+    ],
+)
+def test_malformed_scenario_names_file_field_and_problem(tmp_path, text, field, problem):
+    p = write(tmp_path, "broken.toml", text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(p)
+    err = info.value
+    assert isinstance(err, ValueError)
+    msg = str(err)
+    assert str(p) in msg
+    if field is None:
+        assert err.field is None
+    else:
+        assert err.field == field and f"field '{field}'" in msg
+    assert problem in msg
+
+
+def test_unknown_scenario_name_is_a_clear_error():
+    with pytest.raises(ScenarioError, match=r"unknown scenario 'racetrak'.*did you mean racetrack"):
+        scenarios.make("racetrak")
+    with pytest.raises(ScenarioError, match="unknown scenario"):
+        scenarios.resolve_env("no-such-scenario")
+    with pytest.raises(ScenarioError, match="unknown suite 'nope'"):
+        scenarios.load_suite("nope")
+
+
+def test_suite_errors_name_the_suite_file_and_entry(tmp_path):
+    write(tmp_path, "ok.toml", GOOD)
+    suite = write(tmp_path, "suite.toml", 'scenarios = ["ok.toml", "racetrak"]\n')
+    with pytest.raises(ScenarioError) as info:
+        scenarios.load_suite(suite)
+    assert str(suite) in str(info.value) and "scenarios[1]" in str(info.value)
+    assert "unknown scenario 'racetrak'" in str(info.value)
+    # an error inside a listed scenario file names that file
+    write(tmp_path, "bad.toml", 'description = "x"\n[env]\nid = "scenario/racetrack-v0"\n[criteria]\nmin_laps = -2\n')
+    suite2 = write(tmp_path, "suite2.toml", 'scenarios = ["ok.toml", "bad.toml"]\n')
+    with pytest.raises(ScenarioError) as info:
+        scenarios.load_suite(suite2)
+    assert str(tmp_path / "bad.toml") in str(info.value) and "criteria.min_laps" in str(info.value)
+    dup = write(tmp_path, "dup.toml", 'scenarios = ["ok.toml", "ok.toml"]\n')
+    with pytest.raises(ScenarioError, match="listed twice"):
+        scenarios.load_suite(dup)
+
+
+def test_cli_reports_bad_files_and_names_without_traceback(tmp_path, capsys):
+    p = write(tmp_path, "broken.toml", 'description = "x"\n[env]\nid = "scenario/racetrack-v0"\n[criteria]\nmin_laps = "one"\n')
+    assert main(["regress", "--suite", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert str(p) in err and "criteria.min_laps" in err and "Traceback" not in err
+    assert main(["regress", "--suite", "no-such-suite"]) == 2
+    assert "unknown suite 'no-such-suite'" in capsys.readouterr().err
+
+
+def test_listing_prints_every_scenario_with_its_description(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    for s in scenarios.list_scenarios():
+        line = next(l for l in out.splitlines() if l.split() and l.split()[0] == s.name)
+        assert s.description in line
