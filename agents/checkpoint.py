@@ -36,8 +36,8 @@ def space_spec(space: gym.Space) -> dict[str, Any]:
 def space_from_spec(spec: dict[str, Any]) -> gym.Space:
     if spec["type"] == "Discrete":
         return gym.spaces.Discrete(spec["n"], start=spec.get("start", 0))
-    shape = tuple(spec["shape"])
-    return gym.spaces.Box(np.array(spec["low"]).reshape(shape), np.array(spec["high"]).reshape(shape), shape, dtype=np.dtype(spec["dtype"]))
+    shape, dtype = tuple(spec["shape"]), np.dtype(spec["dtype"])
+    return gym.spaces.Box(np.array(spec["low"], dtype).reshape(shape), np.array(spec["high"], dtype).reshape(shape), shape, dtype=dtype)
 
 
 def _describe(spec: dict[str, Any]) -> str:

@@ -25,11 +25,11 @@ class RunningMeanStd:
         self.count = total
 
     def state_dict(self) -> dict:
-        return {"mean": torch.from_numpy(self.mean.copy()), "var": torch.from_numpy(self.var.copy()), "count": float(self.count)}
+        return {"mean": torch.tensor(np.asarray(self.mean, np.float64)), "var": torch.tensor(np.asarray(self.var, np.float64)), "count": float(self.count)}
 
     def load_state_dict(self, state: dict) -> None:
-        self.mean = state["mean"].numpy().astype(np.float64)
-        self.var = state["var"].numpy().astype(np.float64)
+        self.mean = np.asarray(state["mean"].numpy(), np.float64)
+        self.var = np.asarray(state["var"].numpy(), np.float64)
         self.count = float(state["count"])
 
 

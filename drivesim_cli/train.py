@@ -1,0 +1,181 @@
+"""`drivesim train`, `drivesim eval` and `drivesim resume`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from drivesim_cli import CLIError
+
+ALGOS = ("ac", "hybrid-online", "hybrid", "ppo")
+
+
+def _register_envs() -> None:
+    """Import the packages that register Gymnasium ids, if they are importable."""
+    for name in ("drivesim", "scenarios"):
+        try:
+            __import__(name)
+        except ImportError:
+            pass
+
+
+def _check_env(env_id: str) -> None:
+    import gymnasium as gym
+
+    if ":" in env_id:  # "module:ns/Name-v0": gymnasium imports the module itself
+        module = env_id.split(":", 1)[0]
+        try:
+            __import__(module)
+        except ImportError as err:
+            raise CLIError(f"unknown env {env_id!r}: cannot import module {module!r} ({err})") from None
+        env_id = env_id.split(":", 1)[1]
+    if env_id not in gym.registry:
+        close = [k for k in gym.registry if env_id.lower().split("-")[0] in k.lower()][:5]
+        hint = f" (did you mean {', '.join(close)}?)" if close else ""
+        raise CLIError(f"unknown env {env_id!r}: not a registered Gymnasium id{hint}")
+
+
+def _env_kwargs(text: str | None) -> dict:
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise CLIError(f"--env-kwargs is not valid JSON: {err}") from None
+    if not isinstance(value, dict):
+        raise CLIError("--env-kwargs must be a JSON object, e.g. '{\"friction\": 0.8}'")
+    return value
+
+
+def _budget(group: argparse.ArgumentParser) -> None:
+    g = group.add_mutually_exclusive_group(required=True)
+    g.add_argument("--steps", type=int, help="budget in environment steps")
+    g.add_argument("--episodes", type=int, help="budget in finished episodes")
+
+
+def add_train_parser(sub) -> None:
+    p = sub.add_parser("train", help="train an agent on a Gymnasium env",
+                       description="Train an agent. The config is the algorithm's defaults, overlaid by --config FILE "
+                                   "(or, without it, the tuned preset for the env if one ships), then by --set KEY=VALUE.")
+    p.add_argument("--env", required=True, help="Gymnasium id, e.g. CartPole-v1, MountainCarContinuous-v0, drivesim/Track-v0")
+    p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
+    p.add_argument("--seed", type=int, default=0)
+    _budget(p)
+    p.add_argument("--out", required=True, help="run directory (checkpoint.pt, episodes.csv, metrics.csv, tb/, config.toml)")
+    p.add_argument("--config", help="TOML file of config keys (flat key = value)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (repeatable); values are TOML: 0.1, true, [64, 64], \"gsde\"")
+    p.add_argument("--num-envs", type=int, help="shorthand for --set num_envs=N")
+    p.add_argument("--env-kwargs", help="JSON object of keyword arguments for gymnasium.make")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs (CSV only)")
+    p.add_argument("--show-config", action="store_true", help="print the resolved config and exit")
+    p.set_defaults(func=run_train)
+
+
+def run_train(args) -> int:
+    import agents
+    from agents.config import config_class, describe, parse_overrides, resolve_config, to_dict
+
+    if args.algo not in ALGOS:
+        raise CLIError(f"unknown algorithm {args.algo!r}; choose one of {', '.join(ALGOS)}")
+    _register_envs()
+    _check_env(args.env)
+    try:
+        overrides = parse_overrides(args.set)
+        if args.num_envs is not None:
+            overrides["num_envs"] = args.num_envs
+        cfg, source = resolve_config(args.algo, args.env, args.config, overrides)
+    except agents.ConfigError as err:
+        raise CLIError(str(err)) from None
+    if args.show_config:
+        print(f"# {args.algo} on {args.env}: {source}")
+        for k, v in to_dict(cfg).items():
+            print(f"{k} = {v!r}")
+        return 0
+    if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
+        raise CLIError("the budget (--steps or --episodes) must be positive")
+    print(f"drivesim train: {args.algo} on {args.env}, seed {args.seed}, config from {source}", file=sys.stderr)
+    try:
+        result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, episodes=args.episodes, out_dir=args.out,
+                              config=cfg, env_kwargs=_env_kwargs(args.env_kwargs), progress=not args.no_progress,
+                              tensorboard=not args.no_tensorboard)
+    except agents.ConfigError as err:
+        raise CLIError(str(err)) from None
+    _summary(result)
+    return 0
+
+
+def _summary(result) -> None:
+    import numpy as np
+
+    last = result.episode_returns[-100:]
+    mean = f"{np.mean(last):.2f}" if last else "n/a"
+    print(f"trained {result.steps} steps, {result.episodes} episodes in {result.train_seconds:.1f} s; "
+          f"mean return of the last {len(last)} episodes {mean}; checkpoint {result.checkpoint}")
+
+
+def add_resume_parser(sub) -> None:
+    p = sub.add_parser("resume", help="continue a training run from its checkpoint")
+    p.add_argument("--out", required=True, help="the run directory given to `drivesim train --out`")
+    _budget(p)
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-tensorboard", action="store_true")
+    p.set_defaults(func=run_resume)
+
+
+def run_resume(args) -> int:
+    import agents
+
+    _register_envs()
+    if not (Path(args.out) / "checkpoint.pt").is_file():
+        raise CLIError(f"no checkpoint.pt in {args.out!r}")
+    try:
+        result = agents.resume(args.out, steps=args.steps, episodes=args.episodes, progress=not args.no_progress,
+                               tensorboard=not args.no_tensorboard)
+    except (agents.CheckpointError, agents.ConfigError) as err:
+        raise CLIError(str(err)) from None
+    _summary(result)
+    return 0
+
+
+def add_eval_parser(sub) -> None:
+    p = sub.add_parser("eval", help="evaluate a checkpoint deterministically")
+    p.add_argument("--checkpoint", required=True, help="checkpoint.pt, or its run directory")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--env", help="evaluate on this env id instead of the checkpoint's (spaces must match)")
+    p.add_argument("--env-kwargs", help="JSON object of keyword arguments for gymnasium.make (default: the checkpoint's)")
+    p.add_argument("--seed", type=int, default=1_000_000, help="episode i is reset with seed + i")
+    p.add_argument("--json", help="also write the returns and their statistics to this JSON file")
+    p.set_defaults(func=run_eval)
+
+
+def run_eval(args) -> int:
+    import numpy as np
+
+    import agents
+
+    _register_envs()
+    if args.episodes <= 0:
+        raise CLIError("--episodes must be positive")
+    try:
+        policy = agents.load_policy(args.checkpoint)
+    except agents.CheckpointError as err:
+        raise CLIError(str(err)) from None
+    if args.env:
+        _check_env(args.env)
+    env_kwargs = _env_kwargs(args.env_kwargs) if args.env_kwargs else None
+    try:
+        returns = agents.evaluate(policy, episodes=args.episodes, seed=args.seed, env_id=args.env, env_kwargs=env_kwargs)
+    except agents.CheckpointError as err:
+        raise CLIError(str(err)) from None
+    env_id = args.env or policy.env_id
+    print(f"{env_id}: {args.episodes} deterministic episodes, mean return {returns.mean():.2f} +/- {returns.std():.2f} (std)"
+          f"  [min {returns.min():.2f}, max {returns.max():.2f}]")
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"env_id": env_id, "checkpoint": str(args.checkpoint), "algo": policy.algo, "episodes": args.episodes,
+                                               "seed": args.seed, "mean": float(returns.mean()), "std": float(returns.std()),
+                                               "returns": [float(x) for x in returns]}, indent=2) + "\n")
+    return 0

@@ -1,0 +1,75 @@
+"""Typed configs: TOML, overrides, presets, and errors that name the key."""
+
+import pytest
+
+from agents.config import (ACConfig, ConfigError, HybridConfig, PPOConfig, load_toml, make_config, parse_overrides,
+                           preset_path, resolve_config)
+
+
+def test_defaults_are_valid_for_every_algorithm():
+    for algo in ("ac", "hybrid-online", "hybrid", "ppo"):
+        make_config(algo).validate()
+
+
+def test_unknown_algorithm():
+    with pytest.raises(ConfigError, match="unknown algorithm 'sac'"):
+        make_config("sac")
+
+
+def test_unknown_key_names_the_key():
+    with pytest.raises(ConfigError, match="unknown config key 'learning_rate'"):
+        make_config("ppo", {"learning_rate": 1e-3})
+    with pytest.raises(ConfigError, match="'clip_eps'"):  # hybrid-online only knows it, ac does not
+        make_config("ac", {"clip_eps": 0.1})
+
+
+@pytest.mark.parametrize("key,value", [("lr", "fast"), ("n_epochs", 2.5), ("gamma", 1.5), ("clip_eps", 0.0),
+                                       ("critic", "z"), ("multiplier", "adv"), ("hidden_sizes", [64, -1]),
+                                       ("normalize_obs", "yes"), ("batch_size", 10**6), ("exploration", "ou")])
+def test_bad_values_name_the_key(key, value):
+    with pytest.raises(ConfigError, match=f"'{key}'"):
+        make_config("hybrid", {key: value})
+
+
+def test_overrides_parse_as_toml():
+    o = parse_overrides(["lr=0.01", "norm_adv=false", "hidden_sizes=[32, 32]", "critic=q", 'exploration="gsde"'])
+    cfg = make_config("ppo", {k: v for k, v in o.items() if k != "critic"})
+    assert cfg.lr == 0.01 and cfg.norm_adv is False and cfg.hidden_sizes == (32, 32) and cfg.exploration == "gsde"
+    assert o["critic"] == "q"
+    with pytest.raises(ConfigError, match="key=value"):
+        parse_overrides(["lr"])
+
+
+def test_toml_file_and_overrides(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text('lr = 0.002\nn_steps = 64\ncritic = "q"\n')
+    cfg, source = resolve_config("hybrid", "CartPole-v1", f, {"n_steps": 32})
+    assert isinstance(cfg, HybridConfig) and cfg.lr == 0.002 and cfg.n_steps == 32 and cfg.critic == "q"
+    assert str(f) in source
+    f.write_text("lrr = 1\n")
+    with pytest.raises(ConfigError, match="'lrr'"):
+        resolve_config("hybrid", "CartPole-v1", f)
+    f.write_text("lr = = 1\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_toml(f)
+
+
+def test_presets_are_picked_by_env_id_and_are_valid():
+    assert preset_path("hybrid", "CartPole-v1") is not None
+    assert preset_path("hybrid", "MountainCarContinuous-v0") is not None
+    cfg, source = resolve_config("hybrid", "MountainCarContinuous-v0")
+    assert "preset" in source and cfg.exploration == "gsde"
+    # module-qualified ids find the same preset file name
+    assert preset_path("hybrid", "gymnasium:CartPole-v1") == preset_path("hybrid", "CartPole-v1")
+    cfg, source = resolve_config("ppo", "Acrobot-v1")
+    assert source == "defaults" and isinstance(cfg, PPOConfig)
+    from agents.config import PRESET_DIR
+    for p in PRESET_DIR.glob("*.toml"):
+        algo = next(a for a in ("hybrid-online", "hybrid", "ppo", "ac") if p.name.startswith(a + "-"))
+        make_config(algo, load_toml(p))
+
+
+def test_ac_config_fields_are_documented():
+    import dataclasses
+    for f in dataclasses.fields(ACConfig):
+        assert f.metadata.get("doc"), f.name

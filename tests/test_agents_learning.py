@@ -1,0 +1,56 @@
+"""Reproducibility and a small learning run."""
+
+import numpy as np
+import pytest
+
+import agents
+
+
+@pytest.mark.parametrize("algo,env,steps", [("hybrid", "CartPole-v1", 3000), ("ac", "CartPole-v1", 400),
+                                            ("ppo", "MountainCarContinuous-v0", 2048), ("hybrid-online", "Pendulum-v1", 400)])
+def test_same_seed_same_returns(algo, env, steps):
+    overrides = {"exploration": "gsde", "num_envs": 2} if env.startswith("Mountain") else None
+    if env.startswith("Mountain"):
+        overrides.update(n_steps=256, batch_size=64)
+    runs = [agents.train(env, algo, seed=7, steps=steps, progress=False, tensorboard=False, overrides=overrides) for _ in range(2)]
+    a, b = runs
+    assert len(a.episode_returns) > 0 or env.startswith(("Mountain", "Pendulum"))
+    assert a.episode_returns == b.episode_returns
+    other = agents.train(env, algo, seed=8, steps=steps, progress=False, tensorboard=False, overrides=overrides)
+    if a.episode_returns:
+        assert other.episode_returns != a.episode_returns
+
+
+@pytest.mark.slow
+def test_hybrid_learns_cartpole_within_a_small_budget():
+    captured = {}
+    r = agents.train("CartPole-v1", "hybrid", seed=0, steps=30_000, progress=False, tensorboard=False,
+                     callback=lambda s: captured.setdefault("p", s.policy()) and None, callback_every=10**9)
+    returns = agents.evaluate(captured["p"], episodes=100, seed=123)
+    assert returns.mean() >= 195, returns.mean()
+
+
+def test_episode_budget_counts_episodes_and_truncation_is_recorded():
+    r = agents.train("CartPole-v1", "ppo", seed=0, episodes=25, progress=False, tensorboard=False,
+                     overrides={"num_envs": 4, "n_steps": 64, "batch_size": 64})
+    assert r.episodes >= 25 and len(r.episode_returns) == 25
+    assert all(x == int(x) and 8 <= x <= 500 for x in r.episode_returns)
+    r = agents.train("CartPole-v1", "ac", seed=0, episodes=3, progress=False, tensorboard=False,
+                     env_kwargs={"max_episode_steps": 20})
+    assert len(r.episode_returns) == 3 and all(x <= 20 for x in r.episode_returns)
+
+
+def test_training_writes_logs(tmp_path):
+    agents.train("CartPole-v1", "hybrid", seed=0, steps=4096, out_dir=tmp_path, progress=False, tensorboard=True,
+                 overrides={"log_interval": 512})
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert rows and {"approx_kl", "clipfrac", "explained_variance", "sps", "policy_loss", "value_loss"} <= set(rows[0])
+    assert float(rows[-1]["sps"]) > 0 and rows[-1]["approx_kl"] != ""
+    eps = list(csv.DictReader(open(tmp_path / "episodes.csv")))
+    assert len(eps) > 10 and float(eps[0]["return"]) > 0
+    assert any((tmp_path / "tb").iterdir())
+    assert (tmp_path / "config.toml").read_text().count("=") > 10
+    # the written config.toml is itself a valid --config
+    cfg, _ = agents.resolve_config("hybrid", "CartPole-v1", tmp_path / "config.toml")
+    assert cfg.n_steps == 32
