@@ -112,6 +112,8 @@ class Car:
         self.steer = 0.0
         self.steer_cmd = 0.0
         self.throttle = 0.0
+        self.front_slip = 0.0
+        self.rear_slip = 0.0
 
     def set_controls(self, steer_cmd: float, throttle: float) -> None:
         self.steer_cmd = steer_cmd
@@ -204,6 +206,9 @@ class Car:
             jf = max(-bf, min(bf, jf))
             jr = max(-br, min(br, (-ur - kfr * jf) / krr))
             jf = max(-bf, min(bf, (-uf - kfr * jr) / kff))
+        # residual sideways sliding of each axle after the (clipped) impulses, m/s
+        self.front_slip = uf + kff * jf + kfr * jr
+        self.rear_slip = ur + kfr * jf + krr * jr
         vx += (jf * nfx + jr * nrx) * im
         vy += (jf * nfy + jr * nry) * im
         w += (crf * jf + crr * jr) * ii
@@ -233,6 +238,11 @@ class Car:
         vx, vy = self.body.velocity
         a = self.body.angle
         return vx * math.cos(a) + vy * math.sin(a)
+
+    @property
+    def skidding(self) -> bool:
+        """True when an axle slid sideways by more than 0.5 m/s in the last sub-step."""
+        return abs(self.front_slip) > 0.5 or abs(self.rear_slip) > 0.5
 
     @property
     def lateral_speed(self) -> float:

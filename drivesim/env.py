@@ -274,7 +274,8 @@ class DriveEnv(gym.Env):
             poly.filter = ob_filter
             shapes.append(poly)
         space.add(*shapes)
-        space.on_collision(COLL_CAR, COLL_STATIC, begin=self._on_contact)
+        space.on_collision(COLL_CAR, COLL_STATIC, begin=self._on_begin, separate=self._on_separate)
+        self._touching = 0
         self.space = space
         self.car = Car(space, self.car_params, friction=cfg.friction, group=1)
         self.sensor = RaySensor(space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1)
@@ -294,8 +295,15 @@ class DriveEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.set_track(track)
 
-    def _on_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
-        self._contacts += 1
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        # a collision is the car going from touching nothing to touching something
+        if self._touching == 0:
+            self._contacts += 1
+        self._touching += 1
+
+    def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        if self._touching > 0:
+            self._touching -= 1
 
     # -- gym API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -315,6 +323,7 @@ class DriveEnv(gym.Env):
             h += math.radians(float(self.np_random.uniform(-3.0, 3.0)) * k)
         self.car.reset(x, y, h)
         self._contacts = 0
+        self._touching = 0
         seg, s, _ = track.project(x, y)
         self._seg = seg
         self._s = s

@@ -124,7 +124,7 @@ class Renderer:
         c, s = math.cos(ang), math.sin(ang)
         body_pts = np.array([[x + c * hl - s * hw, y + s * hl + c * hw], [x - c * hl - s * hw, y - s * hl + c * hw],
                              [x - c * hl + s * hw, y - s * hl - c * hw], [x + c * hl + s * hw, y + s * hl - c * hw]])
-        hit = env._contacts > 0
+        hit = env._touching > 0
         cv2.fillPoly(frame, [_px(body_pts, m)], CAR_HIT if hit else CAR, cv2.LINE_AA, _SHIFT)
         nose = np.array([[x + c * hl * 0.9, y + s * hl * 0.9], [x + c * hl * 0.3, y + s * hl * 0.3]])
         q = _px(nose, m)

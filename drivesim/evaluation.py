@@ -1,0 +1,123 @@
+"""Lap trials: does a driver complete a clean lap, and how fast?
+
+A *lap trial* drives one episode on one track until the first lap is complete, the car
+touches a wall (the episode terminates), or the step limit truncates it. It succeeds when a
+lap is completed with no contact. Held-out evaluation runs lap trials on generated tracks
+whose generator seeds lie outside ``RandomTrack-v0``'s training range (``>= 1_000_000`` by
+default), so the driver has never seen them::
+
+    from drivesim.evaluation import heldout_tracks, lap_trials
+    results = lap_trials(lambda env: drivesim.ReferenceDriver(env), heldout_tracks(20))
+    summary(results)   # {"completion": 1.0, "mean_lap_time": 41.2, ...}
+
+A driver factory is a callable ``env -> policy`` and a policy a callable ``obs -> action``,
+so a trained network (``lambda env: agents.load_policy(path)``) and the reference driver are
+evaluated alike.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Callable, Iterable, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from .env import DriveEnv
+
+Policy = Callable[[np.ndarray], Any]
+DriverFactory = Callable[[gym.Env], Policy]
+
+#: first generator seed of the held-out tracks: RandomTrack-v0 trains on seeds below it
+HELDOUT_SEED_START = 1_000_000
+
+
+def heldout_tracks(count: int, start: int = HELDOUT_SEED_START) -> list[str]:
+    """``count`` generated tracks that ``RandomTrack-v0`` (default seed range) never trains on."""
+    if count < 1:
+        raise ValueError(f"count={count!r}: need at least one held-out track")
+    return [f"random:{start + i}" for i in range(count)]
+
+
+@dataclass
+class LapTrial:
+    """What one lap trial measured. ``lap_time`` is ``nan`` when no lap was completed."""
+
+    track: str
+    seed: int
+    completed: bool
+    lap_time: float
+    collisions: int
+    lap_progress: float
+    episode_return: float
+    steps: int
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["lap_time"] = None if math.isnan(self.lap_time) else self.lap_time
+        return d
+
+
+def lap_trial(env: gym.Env, policy: Policy, seed: int = 0, reset_policy: bool = True) -> LapTrial:
+    """Drive ``env`` (a drivesim env, possibly wrapped) with ``policy`` until the first lap
+    is complete or the episode ends."""
+    obs, info = env.reset(seed=seed)
+    if reset_policy and hasattr(policy, "reset"):
+        policy.reset()
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        total += float(reward)
+        steps += 1
+        if info["laps"] >= 1 or terminated or truncated:
+            break
+    lap_done = info["laps"] >= 1
+    return LapTrial(
+        track=str(info["track"]),
+        seed=seed,
+        completed=bool(lap_done and info["collisions"] == 0),
+        lap_time=float(info["lap_times"][0]) if lap_done else math.nan,
+        collisions=int(info["collisions"]),
+        lap_progress=1.0 if lap_done else float(info["lap_progress"]),
+        episode_return=total,
+        steps=steps,
+    )
+
+
+def lap_trials(make_driver: DriverFactory, tracks: Iterable[str], seed: int = 0,
+               env_id: str = "drivesim/Track-v0", **env_kwargs: Any) -> list[LapTrial]:
+    """One lap trial per track (episode seed ``seed``); ``env_kwargs`` go to ``gymnasium.make``
+    (``max_steps`` defaults to the env's, which leaves time for a lap of any generated track)."""
+    creator = gym.envs.registration.load_env_creator(gym.spec(env_id).entry_point)
+    if not (isinstance(creator, type) and issubclass(creator, DriveEnv)):
+        raise ValueError(f"{env_id!r} is not a drivesim env: lap trials need drivesim's tracks, laps and collisions")
+    results = []
+    for track in tracks:
+        env = gym.make(env_id, track=track, **env_kwargs)
+        try:
+            results.append(lap_trial(env, make_driver(env), seed=seed))
+        finally:
+            env.close()
+    return results
+
+
+def summary(results: Sequence[LapTrial]) -> dict[str, float]:
+    """Completion rate, mean lap time over completed laps, mean return and collisions."""
+    if not results:
+        raise ValueError("no lap trials to summarise")
+    times = [r.lap_time for r in results if r.completed]
+    return {
+        "trials": len(results),
+        "completion": sum(r.completed for r in results) / len(results),
+        "mean_lap_time": float(np.mean(times)) if times else math.nan,
+        "mean_return": float(np.mean([r.episode_return for r in results])),
+        "mean_lap_progress": float(np.mean([r.lap_progress for r in results])),
+        "collisions": int(sum(r.collisions for r in results)),
+    }
+
+
+def relative_lap_times(results: Sequence[LapTrial], reference: Sequence[LapTrial]) -> list[float]:
+    """Lap time / the reference's lap time on the same track, for tracks both completed."""
+    ref = {(r.track, r.seed): r.lap_time for r in reference if r.completed}
+    return [r.lap_time / ref[(r.track, r.seed)] for r in results if r.completed and (r.track, r.seed) in ref]

@@ -1,0 +1,61 @@
+"""The reference driver laps every shipped track (and random ones) without touching a wall."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import drivesim
+
+
+def lap(env_id="drivesim/Track-v0", seed=0, **kwargs):
+    env = gym.make(env_id, max_steps=6000, **kwargs)
+    driver = drivesim.ReferenceDriver(env)
+    obs, info = env.reset(seed=seed)
+    driver.reset()
+    min_clear = info["clearance"]
+    while True:
+        action = driver(obs)
+        assert action.shape == (2,) and action.dtype == np.float32 and env.action_space.contains(action)
+        obs, r, term, trunc, info = env.step(action)
+        min_clear = min(min_clear, info["clearance"])
+        if info["laps"] >= 1 or term or trunc:
+            return env, info, min_clear
+
+
+@pytest.mark.parametrize("track", drivesim.list_tracks())
+def test_reference_driver_laps_every_shipped_track_cleanly(track):
+    env, info, min_clear = lap(track=track)
+    assert info["laps"] == 1, info
+    assert info["collisions"] == 0 and min_clear > 0.1
+    t = info["lap_times"][0]
+    avg = env.unwrapped.track.length / t
+    assert 10.0 < avg < 40.0  # m/s: a real lap, not a crawl
+
+
+def test_reference_driver_laps_random_tracks_and_wet_ones():
+    for seed in (1_000_001, 1_000_002, 1_000_003):
+        _, info, _ = lap(track=f"random:{seed}")
+        assert info["laps"] == 1 and info["collisions"] == 0
+    _, info, _ = lap("drivesim/RandomTrack-v0", seed=4)
+    assert info["laps"] == 1 and info["collisions"] == 0
+    _, dry, _ = lap(track="hairpins")
+    _, wet, _ = lap(track="hairpins", friction=0.6)
+    assert wet["laps"] == 1 and wet["collisions"] == 0
+    assert wet["lap_times"][0] > dry["lap_times"][0]
+
+
+def test_reference_driver_steers_around_an_obstacle_on_the_centreline():
+    env, info, _ = lap(track="oval", start_noise=0.0, obstacles=[{"s": 60.0, "offset": 0.5, "length": 3.0, "width": 3.0}])
+    assert info["laps"] == 1 and info["collisions"] == 0
+
+
+def test_reference_driver_follows_a_new_track_after_reset():
+    env = gym.make("drivesim/RandomTrack-v0")
+    driver = drivesim.ReferenceDriver(env)
+    for seed in (10, 11):
+        obs, _ = env.reset(seed=seed)
+        driver.reset()
+        for _ in range(300):
+            obs, _, term, _, info = env.step(driver(obs))
+            assert not term
+        assert info["progress"] > 100.0
