@@ -53,6 +53,9 @@ class TrainState:
     episodes: int
     train_seconds: float
 
+    save_checkpoint: Callable[[Path], Path] | None = None
+    """Writes a full, resumable checkpoint of the run as it is now to the given path."""
+
     def policy(self) -> Policy:
         return Policy.from_agent(self.agent, self.env_id, self.env_kwargs)
 
@@ -187,11 +190,11 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
             return max(0.0, 1.0 - (counters["steps"] - start_steps) / steps) if _resume is None else max(0.0, 1.0 - counters["steps"] / target_steps)
         return max(0.0, 1.0 - (counters["episodes"] - start_eps) / episodes) if _resume is None else max(0.0, 1.0 - counters["episodes"] / target_eps)
 
-    def save() -> Path | None:
-        if out is None:
+    def save(path: Path | None = None) -> Path | None:
+        if path is None and out is None:
             return None
         counters["train_seconds"] = float(base_seconds + t_train)
-        return save_checkpoint(out / "checkpoint.pt", {
+        return save_checkpoint(path or out / "checkpoint.pt", {
             "algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "config": to_dict(cfg),
             "observation_space": space_spec(col.observation_space), "action_space": space_spec(col.action_space),
             "agent": agent.state_dict(), "counters": dict(counters),
@@ -236,7 +239,8 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
                 stop = True
             if callback is not None and (counters["steps"] >= next_cb or stop):
                 next_cb = counters["steps"] + callback_every
-                state = TrainState(agent, env_id, env_kwargs, counters["steps"], counters["episodes"], base_seconds + t_train)
+                state = TrainState(agent, env_id, env_kwargs, counters["steps"], counters["episodes"], base_seconds + t_train,
+                                   save_checkpoint=save)
                 if callback(state):
                     stop = True
     finally:
