@@ -1,0 +1,125 @@
+"""``drivesim quickstart``: the main job, end to end.
+
+Trains the hybrid agent to drive on random tracks (the shipped driving preset), evaluating
+it on held-out tracks as it learns, then writes into ``--out``:
+
+    run/              the training run (checkpoint.pt, best.pt, episodes.csv, heldout.csv, tb/)
+    learning_curve.png
+    evaluation.md     the best checkpoint against the reference driver on held-out tracks
+    evaluation.json
+    lap.mp4           the trained car driving a lap of the oval (H.264)
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+from drivesim_cli import CLIError
+
+DEFAULT_ENV = "drivesim/RandomTrack-v0"
+DEFAULT_STEPS = 300_000
+
+
+def add_quickstart_parser(sub) -> None:
+    p = sub.add_parser("quickstart", help="the main job: train a driver, plot, evaluate, render",
+                       description="Train the hybrid agent to drive (a few minutes on 2 cores), evaluate it on held-out "
+                                   "tracks against the reference driver, plot its learning curve and render a lap.")
+    p.add_argument("--out", default="runs/quickstart", help="output directory (default runs/quickstart)")
+    p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"training budget in env steps (default {DEFAULT_STEPS:,})")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--algo", default="hybrid", choices=("hybrid", "ppo", "ac", "hybrid-online"))
+    p.add_argument("--env", default=DEFAULT_ENV, help=f"a drivesim env id (default {DEFAULT_ENV})")
+    p.add_argument("--heldout", type=int, default=20, metavar="N", help="held-out tracks for evaluation (default 20)")
+    p.add_argument("--eval-every", type=int, default=None, metavar="STEPS",
+                   help="held-out evaluation period in env steps (default: 1/6 of the budget)")
+    p.add_argument("--video-track", default="oval", help="track of the rendered lap (default oval)")
+    p.add_argument("--no-video", action="store_true", help="skip the mp4")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import agents
+    from drivesim import ReferenceDriver
+    from drivesim.evaluation import heldout_tracks, lap_trials
+
+    from drivesim_cli.driving import HeldoutEvaluator, evaluation_table, is_drivesim_env, plot_learning_curve
+
+    if args.steps <= 0:
+        raise CLIError(f"--steps must be positive, got {args.steps}")
+    if args.heldout < 1:
+        raise CLIError(f"--heldout must be at least 1, got {args.heldout}")
+    if not is_drivesim_env(args.env):
+        raise CLIError(f"--env {args.env!r} is not a drivesim env")
+    out = Path(args.out)
+    run_dir = out / "run"
+    tracks = heldout_tracks(args.heldout)
+    every = args.eval_every or max(args.steps // 6, 1)
+    from tqdm import tqdm
+
+    echo = lambda msg: tqdm.write(msg, file=sys.stderr)  # noqa: E731  (keeps the progress bar intact)
+    t0 = time.perf_counter()
+    echo(f"[1/4] training {args.algo} on {args.env} for {args.steps:,} steps, seed {args.seed}; "
+         f"held-out check on {len(tracks)} tracks every {every:,} steps")
+    evaluator = HeldoutEvaluator(run_dir, tracks, echo=lambda m: echo("      " + m))
+    try:
+        result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, out_dir=run_dir,
+                              callback=evaluator, callback_every=every)
+    except agents.ConfigError as err:
+        raise CLIError(str(err)) from None
+    finally:
+        evaluator.close()
+    best = run_dir / "best.pt"
+    checkpoint = best if best.exists() else result.checkpoint
+
+    echo(f"[2/4] plotting the learning curve")
+    curve = plot_learning_curve(run_dir, out / "learning_curve.png", title=f"{args.algo} on {args.env}, seed {args.seed}")
+
+    echo(f"[3/4] evaluating {checkpoint.name} and the reference driver on {len(tracks)} held-out tracks")
+    policy = agents.load_policy(checkpoint)
+    mine = lap_trials(lambda env: policy, tracks)
+    ref = lap_trials(lambda env: ReferenceDriver(env), tracks)
+    table, data = evaluation_table(mine, ref, agent_name=f"{args.algo} ({checkpoint.name})")
+    header = (f"# Evaluation of {checkpoint}\n\nTrained {result.steps:,} env steps in {result.train_seconds:.0f} s "
+              f"on {args.env} (seed {args.seed}); held-out tracks: generator seeds {tracks[0]} to {tracks[-1]}.\n\n")
+    (out / "evaluation.md").write_text(header + table)
+    (out / "evaluation.json").write_text(json.dumps({"checkpoint": str(checkpoint), "steps": result.steps,
+                                                     "train_seconds": result.train_seconds, **data}, indent=2))
+    video = None
+    if not args.no_video:
+        video = _render_lap(policy, args.video_track, out / "lap.mp4", echo)
+    echo(f"done in {time.perf_counter() - t0:.0f} s")
+    print(table)
+    print("wrote:")
+    for label, path in (("checkpoint", checkpoint), ("learning curve", curve), ("evaluation", out / "evaluation.md"),
+                        ("evaluation (JSON)", out / "evaluation.json"), ("video", video), ("TensorBoard", run_dir / "tb")):
+        if path is not None:
+            print(f"  {label:18s} {path}")
+    return 0
+
+
+def _render_lap(policy, track: str, path: Path, echo) -> Path:
+    """Render the policy's first lap of ``track`` (one second past the line), or the whole
+    attempt if it never completes one."""
+    import gymnasium as gym
+
+    from drivesim.evaluation import lap_trial
+    from drivesim.tracks import TrackError
+    from drivesim.video import record_episode
+
+    try:
+        probe = gym.make("drivesim/Track-v0", track=track)
+    except TrackError as err:
+        raise CLIError(str(err)) from None
+    trial = lap_trial(probe, policy, seed=0)
+    fps = probe.metadata["render_fps"]
+    probe.close()
+    echo(f"[4/4] rendering {'a lap' if trial.completed else 'an attempt'} of {track} to {path}")
+    env = gym.make("drivesim/Track-v0", track=track, render_mode="rgb_array")
+    try:
+        record_episode(env, policy, path, seed=0, max_steps=trial.steps + int(fps))
+    finally:
+        env.close()
+    return path
