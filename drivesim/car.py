@@ -22,6 +22,15 @@ from dataclasses import dataclass
 
 import pymunk
 
+try:  # the private cffi binding: about 3x cheaper than the property wrappers in the hot loop
+    from pymunk._chipmunk_cffi import lib as _lib
+
+    _RAW = all(hasattr(_lib, f) for f in ("cpBodyGetAngle", "cpBodyGetVelocity", "cpBodySetVelocity",
+                                          "cpBodyGetAngularVelocity", "cpBodySetAngularVelocity", "cpSpaceStep",
+                                          "cpBodyGetPosition"))
+except Exception:  # pragma: no cover
+    _RAW = False
+
 G = 9.81
 
 #: collision categories (pymunk ShapeFilter bits)
@@ -87,6 +96,7 @@ class Car:
         self.n_rear = m * G * p.cg_to_front / p.wheelbase
         self.inv_m = 1.0 / m
         self.inv_i = 1.0 / self.moment
+        self._k = None
 
     def set_friction(self, friction: float) -> None:
         self.friction = float(friction)
@@ -109,6 +119,9 @@ class Car:
         shape.filter = pymunk.ShapeFilter(group=self.group, categories=CAT_CAR)
         self.space.add(body, shape)
         self.body, self.shape = body, shape
+        self._cbody = body._body
+        self._cspace = self.space._space
+        self._fresh = True
         self.steer = 0.0
         self.steer_cmd = 0.0
         self.throttle = 0.0
@@ -121,106 +134,143 @@ class Car:
 
     def substep(self, dt: float) -> None:
         """Apply steering, drive, drag and tyre impulses for ``dt`` seconds, then step the space."""
-        p = self.p
-        body = self.body
+        k = self._k
+        if k is None or k[0] != dt:
+            k = self._k = self._constants(dt)
+        (_, steer_lim, max_steer, max_drive, max_power, max_brake, max_rev_f, max_rev_v, mu_mg, drag, roll_f, inv_m,
+         inv_i, a, b, bf0, br0, vmax2, vmax) = k
         # steering with a rate limit
-        target = self.steer_cmd * p.max_steer
-        ds = target - self.steer
-        lim = p.steer_rate * dt
-        if ds > lim:
-            ds = lim
-        elif ds < -lim:
-            ds = -lim
-        steer = self.steer + ds
+        steer = self.steer
+        target = self.steer_cmd * max_steer
+        if target > steer + steer_lim:
+            steer += steer_lim
+        elif target < steer - steer_lim:
+            steer -= steer_lim
+        else:
+            steer = target
         self.steer = steer
 
-        ang = body.angle
-        vx, vy = body.velocity
-        w = body.angular_velocity
+        if _RAW:
+            cb = self._cbody
+            ang = _lib.cpBodyGetAngle(cb)
+            v = _lib.cpBodyGetVelocity(cb)
+            vx = v.x
+            vy = v.y
+            w = _lib.cpBodyGetAngularVelocity(cb)
+        else:  # pragma: no cover
+            body = self.body
+            ang = body.angle
+            vx, vy = body.velocity
+            w = body.angular_velocity
         c = math.cos(ang)
         s = math.sin(ang)
         v_long = vx * c + vy * s
 
         # longitudinal force
-        mu_mg = self.mu_eff * p.mass * G
         th = self.throttle
         f = 0.0
+        braking = th == 0.0
         if th > 0.0:
             if v_long < -0.5:  # rolling backwards: brake
-                f = th * p.max_brake_force
+                f = th * max_brake
+                braking = True
             else:
-                f = th * min(p.max_drive_force, p.max_power / max(v_long, 1.0))
+                f = th * (max_drive if v_long < 1.0 or max_power / v_long > max_drive else max_power / v_long)
         elif th < 0.0:
             if v_long > 0.5:  # rolling forwards: brake
-                f = th * p.max_brake_force
-            elif v_long > -p.max_reverse_speed:
-                f = th * p.max_reverse_force
+                f = th * max_brake
+                braking = True
+            elif v_long > -max_rev_v:
+                f = th * max_rev_f
         if f > mu_mg:
             f = mu_mg
         elif f < -mu_mg:
             f = -mu_mg
         f_used = f
         # resistances (oppose motion)
-        f -= p.drag * v_long * abs(v_long)
+        f -= drag * v_long * (v_long if v_long > 0.0 else -v_long)
         if v_long > 0.0:
-            f -= p.rolling * p.mass * G
+            f -= roll_f
         elif v_long < 0.0:
-            f += p.rolling * p.mass * G
-        dv = f * self.inv_m * dt
-        braking = (th > 0.0 and v_long < -0.5) or (th < 0.0 and v_long > 0.5) or th == 0.0
-        if v_long != 0.0 and (v_long + dv) * v_long < 0.0 and (braking or abs(f_used) < 1e-9):
+            f += roll_f
+        dv = f * inv_m * dt
+        if v_long != 0.0 and (v_long + dv) * v_long < 0.0 and (braking or f_used == 0.0):
             dv = -v_long  # brakes and resistances stop the car, they do not reverse it
         vx += dv * c
         vy += dv * s
 
         # lateral tyre impulses (front wheel at angle ang+steer, rear along the body)
-        grip = 1.0 - (f_used / mu_mg) ** 2
+        grip = f_used / mu_mg
+        grip = 1.0 - grip * grip
         grip = math.sqrt(grip) if grip > 0.0 else 0.0
-        a = p.cg_to_front
-        b = p.cg_to_rear
-        cf = math.cos(ang + steer)
         sf = math.sin(ang + steer)
-        nfx, nfy = -sf, cf  # front lateral unit
-        nrx, nry = -s, c  # rear lateral unit
-        rfx, rfy = a * c, a * s  # front axle offset
-        rrx, rry = -b * c, -b * s
-        # velocities of the axle points
-        ufx = vx - w * rfy
-        ufy = vy + w * rfx
-        urx = vx - w * rry
-        ury = vy + w * rrx
-        uf = ufx * nfx + ufy * nfy
-        ur = urx * nrx + ury * nry
+        cf = math.cos(ang + steer)
+        nfx = -sf  # front lateral unit
+        nfy = cf
+        nrx = -s  # rear lateral unit
+        nry = c
+        rfx = a * c  # front axle offset
+        rfy = a * s
+        rrx = -b * c
+        rry = -b * s
+        # sideways velocities of the axles
+        uf = (vx - w * rfy) * nfx + (vy + w * rfx) * nfy
+        ur = (vx - w * rry) * nrx + (vy + w * rrx) * nry
         crf = rfx * nfy - rfy * nfx
         crr = rrx * nry - rry * nrx
-        im, ii = self.inv_m, self.inv_i
-        kff = im + crf * crf * ii
-        krr = im + crr * crr * ii
-        kfr = (nfx * nrx + nfy * nry) * im + crf * crr * ii
+        kff = inv_m + crf * crf * inv_i
+        krr = inv_m + crr * crr * inv_i
+        kfr = (nfx * nrx + nfy * nry) * inv_m + crf * crr * inv_i
         det = kff * krr - kfr * kfr
         jf = (-uf * krr + ur * kfr) / det
         jr = (-ur * kff + uf * kfr) / det
-        bf = self.mu_eff * self.n_front * dt * grip
-        br = self.mu_eff * self.n_rear * dt * grip
+        bf = bf0 * grip
+        br = br0 * grip
         if jf > bf or jf < -bf or jr > br or jr < -br:
-            jf = max(-bf, min(bf, jf))
-            jr = max(-br, min(br, (-ur - kfr * jf) / krr))
-            jf = max(-bf, min(bf, (-uf - kfr * jr) / kff))
+            jf = bf if jf > bf else (-bf if jf < -bf else jf)
+            jr = (-ur - kfr * jf) / krr
+            jr = br if jr > br else (-br if jr < -br else jr)
+            jf = (-uf - kfr * jr) / kff
+            jf = bf if jf > bf else (-bf if jf < -bf else jf)
         # residual sideways sliding of each axle after the (clipped) impulses, m/s
         self.front_slip = uf + kff * jf + kfr * jr
         self.rear_slip = ur + kfr * jf + krr * jr
-        vx += (jf * nfx + jr * nrx) * im
-        vy += (jf * nfy + jr * nry) * im
-        w += (crf * jf + crr * jr) * ii
+        vx += (jf * nfx + jr * nrx) * inv_m
+        vy += (jf * nfy + jr * nry) * inv_m
+        w += (crf * jf + crr * jr) * inv_i
 
         sp2 = vx * vx + vy * vy
-        if sp2 > p.max_speed * p.max_speed:
-            k = p.max_speed / math.sqrt(sp2)
-            vx *= k
-            vy *= k
-        body.velocity = (vx, vy)
-        body.angular_velocity = w
-        self.space.step(dt)
+        if sp2 > vmax2:
+            r = vmax / math.sqrt(sp2)
+            vx *= r
+            vy *= r
+        if _RAW and not self._fresh:
+            _lib.cpBodySetVelocity(cb, (vx, vy))
+            _lib.cpBodySetAngularVelocity(cb, w)
+            _lib.cpSpaceStep(self._cspace, dt)
+        else:  # the public path (also the first step after a reset, which frees removed shapes)
+            self.body.velocity = (vx, vy)
+            self.body.angular_velocity = w
+            self.space.step(dt)
+            self._fresh = False
+
+    def _constants(self, dt: float) -> tuple:
+        p = self.p
+        return (dt, p.steer_rate * dt, p.max_steer, p.max_drive_force, p.max_power, p.max_brake_force,
+                p.max_reverse_force, p.max_reverse_speed, self.mu_eff * p.mass * G, p.drag, p.rolling * p.mass * G,
+                self.inv_m, self.inv_i, p.cg_to_front, p.cg_to_rear, self.mu_eff * self.n_front * dt,
+                self.mu_eff * self.n_rear * dt, p.max_speed * p.max_speed, p.max_speed)
+
+    def read_state(self) -> tuple[float, float, float, float]:
+        """``(x, y, heading, signed forward speed)``, read cheaply."""
+        if _RAW:
+            cb = self._cbody
+            pos = _lib.cpBodyGetPosition(cb)
+            ang = _lib.cpBodyGetAngle(cb)
+            v = _lib.cpBodyGetVelocity(cb)
+            return pos.x, pos.y, ang, v.x * math.cos(ang) + v.y * math.sin(ang)
+        x, y = self.body.position  # pragma: no cover
+        return x, y, self.body.angle, self.speed  # pragma: no cover
 
     # -- state -------------------------------------------------------------------------
     @property

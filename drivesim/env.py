@@ -274,11 +274,26 @@ class DriveEnv(gym.Env):
             poly.filter = ob_filter
             shapes.append(poly)
         space.add(*shapes)
+        # rays are cast in a query-only copy of the static world, indexed by a spatial hash
+        # (see drivesim.sensors); the physics space keeps its bounding-box tree (cheap steps)
+        ray_space = pymunk.Space()
+        ray_space.use_spatial_hash(4.0, max(1000, 4 * len(shapes)))
+        rs = ray_space.static_body
+        copies = []
+        for sh in shapes:
+            if isinstance(sh, pymunk.Segment):
+                c = pymunk.Segment(rs, sh.a, sh.b, sh.radius)
+            else:
+                c = pymunk.Poly(rs, sh.get_vertices())
+            c.filter = sh.filter
+            copies.append(c)
+        ray_space.add(*copies)
+        self.ray_space = ray_space
         space.on_collision(COLL_CAR, COLL_STATIC, begin=self._on_begin, separate=self._on_separate)
         self._touching = 0
         self.space = space
         self.car = Car(space, self.car_params, friction=cfg.friction, group=1)
-        self.sensor = RaySensor(space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1)
+        self.sensor = RaySensor(ray_space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1, nearest_space=space)
         # centreline as plain lists for the per-step projection
         self._cx = track.centerline[:, 0].tolist()
         self._cy = track.centerline[:, 1].tolist()
@@ -292,6 +307,9 @@ class DriveEnv(gym.Env):
         self._window = int(math.ceil(max_move / float(track.seg_len.min()))) + 2
         self._bounds = track.bounds(margin=10.0)
         self._corridor = track.half_width + 2.0
+        self._lost = track.half_width + 1.0
+        self._clear_max = min(self.config.ray_range, track.width + 5.0)  # clearance is reported up to this
+        self._reward_per_m = self.config.progress_reward / track.length
         if self._renderer is not None:
             self._renderer.set_track(track)
 
@@ -338,7 +356,7 @@ class DriveEnv(gym.Env):
         self._needs_reset = False
         self._trail = [(x, y)]
         self._last_rays = None
-        obs, clearance = self._observe(x, y, h, None)
+        obs, clearance = self._observe(x, y, h, 0.0, None)
         return obs, self._info(0.0, clearance)
 
     def step(self, action):
@@ -365,9 +383,7 @@ class DriveEnv(gym.Env):
             car.substep(dt)
         self._steps += 1
         self._time = self._steps * self.step_dt
-        body = car.body
-        x, y = body.position
-        ang = body.angle
+        x, y, ang, speed = car.read_state()
         cfg = self.config
 
         out = not (math.isfinite(x) and math.isfinite(y) and math.isfinite(ang))
@@ -395,18 +411,17 @@ class DriveEnv(gym.Env):
         if out:
             hits = max(hits, 1)
             self._place_safely()
-            x, y = self.car.body.position
-            ang = self.car.body.angle
+            x, y, ang, speed = car.read_state()
         self._collisions += hits
-        reward = cfg.progress_reward * delta / self.track.length - cfg.collision_penalty * hits - cfg.time_penalty
+        reward = self._reward_per_m * delta - cfg.collision_penalty * hits - cfg.time_penalty
         terminated = bool(out or (hits > 0 and cfg.terminate_on_collision))
         truncated = (not terminated) and self._steps >= cfg.max_steps
         if terminated or truncated:
             self._needs_reset = True
         if self.render_mode is not None:
             self._trail.append((x, y))
-        obs, clearance = self._observe(x, y, ang, 0.0 if hits else None)
-        return obs, float(reward), terminated, truncated, self._info(car.speed, clearance)
+        obs, clearance = self._observe(x, y, ang, speed, 0.0 if hits else None)
+        return obs, reward, terminated, truncated, self._info(speed, clearance)
 
     def _place_safely(self) -> None:
         """After a non-finite state or an escape from the track: put the car back on the
@@ -420,74 +435,87 @@ class DriveEnv(gym.Env):
         self.space.reindex_shapes_for_body(body)
 
     def _project(self, x: float, y: float) -> float:
-        """Project onto the centreline segments near the last one; sets ``_seg``, ``_s_now``,
-        ``_hd_now``; returns the absolute lateral distance."""
+        """Project onto the centreline by walking from the last segment; sets ``_seg``,
+        ``_s_now`` and ``_hd_now``; returns the distance to the centreline."""
         cx, cy, tx, ty, sl = self._cx, self._cy, self._tx, self._ty, self._sl
         n = self._nseg
-        w = self._window
-        best = 1e18
-        bi = self._seg
-        bt = 0.0
-        for j in range(self._seg - w, self._seg + w + 1):
-            i = j % n
-            dx = x - cx[i]
-            dy = y - cy[i]
-            t = dx * tx[i] + dy * ty[i]
-            if t < 0.0:
-                t = 0.0
-            elif t > sl[i]:
-                t = sl[i]
-            ex = dx - t * tx[i]
-            ey = dy - t * ty[i]
-            d2 = ex * ex + ey * ey
-            if d2 < best:
-                best = d2
-                bi = i
-                bt = t
-        dist = math.sqrt(best)
-        if dist > self.track.half_width + 1.0:  # lost: full search (rare)
-            bi, s, lat = self.track.project(x, y)
-            bt = s - self._s0[bi]
+        i = self._seg
+        dx = x - cx[i]
+        dy = y - cy[i]
+        t = dx * tx[i] + dy * ty[i]
+        for _ in range(64):
+            if t > sl[i]:  # beyond the end: try the next segment
+                j = i + 1 if i + 1 < n else 0
+                dxj = x - cx[j]
+                dyj = y - cy[j]
+                tj = dxj * tx[j] + dyj * ty[j]
+                if tj < 0.0:  # outside a corner: the vertex j is nearest
+                    i, t, dx, dy = j, 0.0, dxj, dyj
+                    break
+                i, t, dx, dy = j, tj, dxj, dyj
+            elif t < 0.0:  # before the start: try the previous segment
+                j = i - 1 if i > 0 else n - 1
+                dxj = x - cx[j]
+                dyj = y - cy[j]
+                tj = dxj * tx[j] + dyj * ty[j]
+                if tj > sl[j]:
+                    t = 0.0
+                    break
+                i, t, dx, dy = j, tj, dxj, dyj
+            else:
+                break
+        ex = dx - t * tx[i]
+        ey = dy - t * ty[i]
+        dist = math.sqrt(ex * ex + ey * ey)
+        if dist > self._lost:  # lost (e.g. teleported): full search
+            i, s_full, lat = self.track.project(x, y)
+            t = s_full - self._s0[i]
             dist = abs(lat)
-        self._seg = bi
-        self._s_now = self._s0[bi] + bt
-        self._hd_now = self._hd[bi]
+        self._seg = i
+        self._s_now = self._s0[i] + t
+        self._hd_now = self._hd[i]
         return dist
 
-    def _observe(self, x: float, y: float, ang: float, clearance: float | None):
+    def _observe(self, x: float, y: float, ang: float, speed: float, clearance: float | None):
         cfg = self.config
-        rays = self.sensor.cast(x, y, ang)
+        rays = self.sensor.cast_fractions(x, y, ang)
         r = cfg.ray_range
         if cfg.sensor_noise > 0.0 or cfg.sensor_dropout > 0.0:
             arr = np.asarray(rays)
             if cfg.sensor_noise > 0.0:
-                arr = np.clip(arr + self.np_random.normal(0.0, cfg.sensor_noise, arr.shape), 0.0, r)
+                arr = np.clip(arr + self.np_random.normal(0.0, cfg.sensor_noise / r, arr.shape), 0.0, 1.0)
             if cfg.sensor_dropout > 0.0:
-                arr = np.where(self.np_random.random(arr.shape) < cfg.sensor_dropout, r, arr)
+                arr = np.where(self.np_random.random(arr.shape) < cfg.sensor_dropout, 1.0, arr)
             rays = arr.tolist()
-        self._last_rays = rays
+        self._last_rays = rays  # fractions of ray_range
         car = self.car
+        p = car.p
         rel = (ang - self._hd_now + math.pi) % (2 * math.pi) - math.pi
-        v = car.speed / car.p.max_speed
+        c = math.cos(ang)
+        s = math.sin(ang)
+        v = speed / p.max_speed
         v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
-        obs = np.array(rays + [0.0, 0.0, 0.0], dtype=np.float32)
-        obs[: cfg.num_rays] *= np.float32(1.0 / r)
-        obs[-3] = v
-        obs[-2] = car.steer / car.p.max_steer
-        obs[-1] = rel / math.pi
-        np.clip(obs, self.observation_space.low, self.observation_space.high, out=obs)
+        st = car.steer / p.max_steer
+        st = -1.0 if st < -1.0 else (1.0 if st > 1.0 else st)
+        h = rel / math.pi
+        h = -1.0 if h < -1.0 else (1.0 if h > 1.0 else h)
+        rays.append(v)
+        rays.append(st)
+        rays.append(h)
+        obs = np.array(rays, dtype=np.float32)
+        del rays[-3:]
         if clearance is None:
-            d, px, py = self.sensor.nearest(x, y, r)
-            if d >= r:
-                clearance = r
+            lim = self._clear_max
+            d, px, py = self.sensor.nearest(x, y, lim)
+            if d >= lim:
+                clearance = lim
             else:
                 ux, uy = px - x, py - y
-                nrm = math.hypot(ux, uy)
+                nrm = math.sqrt(ux * ux + uy * uy)
                 if nrm > 1e-9:
-                    c, s = math.cos(ang), math.sin(ang)
                     ul = (ux * c + uy * s) / nrm
                     ut = (-ux * s + uy * c) / nrm
-                    hsupport = abs(ul) * car.p.length / 2 + abs(ut) * car.p.width / 2
+                    hsupport = (ul if ul > 0 else -ul) * p.length * 0.5 + (ut if ut > 0 else -ut) * p.width * 0.5
                 else:
                     hsupport = 0.0
                 clearance = d - hsupport if d > hsupport else 0.0

@@ -110,7 +110,7 @@ class Renderer:
         if rays is not None:
             r = env.config.ray_range
             angs = env.sensor.angles + ang
-            d = np.asarray(rays)
+            d = np.asarray(rays) * r
             ends = np.stack([x + d * np.cos(angs), y + d * np.sin(angs)], axis=1)
             o = _px(np.array([[x, y]]), m)[0]
             e = _px(ends, m)

@@ -1,5 +1,10 @@
 """Ray-cast range sensors and a clearance query on a pymunk space.
 
+The env casts rays in a query-only copy of the static world indexed by a spatial hash
+(4 m cells: ~2 us a ray on any track, where the physics space's bounding-box tree costs 3 to 6
+times as much on tracks of 1000+ segments, and a hash in the physics space itself would make
+every physics step ~10x dearer).
+
 Rays start at the car's centre and are measured from it (metres). They see every shape
 whose category is in ``mask`` (walls, obstacles, other cars) except the shapes of the
 car's own ``group``. The hot path calls Chipmunk through pymunk's cffi binding directly
@@ -31,8 +36,9 @@ class RaySensor:
     evenly spaced without repeating the rear ray), each ``ray_range`` metres long."""
 
     def __init__(self, space: pymunk.Space, num_rays: int = 16, fov: float = 240.0, ray_range: float = 50.0,
-                 group: int = 1, mask: int = CAT_WALL | CAT_OBSTACLE | CAT_CAR):
+                 group: int = 1, mask: int = CAT_WALL | CAT_OBSTACLE | CAT_CAR, nearest_space: pymunk.Space | None = None):
         self.space = space
+        self.nearest_space = space if nearest_space is None else nearest_space
         self.num_rays = int(num_rays)
         self.fov = float(fov)
         self.ray_range = float(ray_range)
@@ -56,6 +62,11 @@ class RaySensor:
 
     def cast(self, x: float, y: float, heading: float) -> list[float]:
         """Distances (metres, ``ray_range`` when nothing is hit) for the car at ``(x, y, heading)``."""
+        r = self.ray_range
+        return [a * r for a in self.cast_fractions(x, y, heading)]
+
+    def cast_fractions(self, x: float, y: float, heading: float) -> list[float]:
+        """Distances as fractions of ``ray_range`` (in [0, 1]; 1 when nothing is hit)."""
         c = math.cos(heading)
         s = math.sin(heading)
         r = self.ray_range
@@ -68,11 +79,11 @@ class RaySensor:
             filt = self._cfilter
             for dx, dy in self._dirs:
                 q(sp, start, (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c)), 0.0, filt, info)
-                out.append(info.alpha * r)
+                out.append(info.alpha)
         else:  # pragma: no cover
             for dx, dy in self._dirs:
                 hit = self.space.segment_query_first(start, (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c)), 0.0, self.filter)
-                out.append(hit.alpha * r if hit is not None else r)
+                out.append(hit.alpha if hit is not None else 1.0)
         return out
 
     def nearest(self, x: float, y: float, max_distance: float) -> tuple[float, float, float]:
@@ -80,11 +91,11 @@ class RaySensor:
         ``max_distance`` (``(max_distance, x, y)`` if none)."""
         if _RAW:
             info = self._pinfo
-            shape = _lib.cpSpacePointQueryNearest(self.space._space, (x, y), max_distance, self._cclear, info)
+            shape = _lib.cpSpacePointQueryNearest(self.nearest_space._space, (x, y), max_distance, self._cclear, info)
             if shape == _ffi.NULL:
                 return max_distance, x, y
             return info.distance, info.point.x, info.point.y
-        hit = self.space.point_query_nearest((x, y), max_distance, self.clear_filter)  # pragma: no cover
+        hit = self.nearest_space.point_query_nearest((x, y), max_distance, self.clear_filter)  # pragma: no cover
         if hit is None:  # pragma: no cover
             return max_distance, x, y
         return hit.distance, hit.point.x, hit.point.y  # pragma: no cover
