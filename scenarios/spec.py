@@ -126,6 +126,10 @@ DRIVESIM_KWARGS: dict[str, str] = {
     "render_size": "any",
     "render_view": "str",
     "track_seed_range": "any",
+    "collision_penalty": "number",
+    "progress_reward": "number",
+    "time_penalty": "number",
+    "start_noise": "nonneg",
 }
 
 
@@ -280,21 +284,46 @@ def _read_toml(path: Path) -> dict:
 
 
 def _drivesim_kwarg_names() -> set[str]:
-    """The documented kwargs, plus whatever the installed drivesim env accepts."""
+    """The documented kwargs, plus every field of the installed drivesim's ``EnvConfig``."""
     names = set(DRIVESIM_KWARGS)
     try:
-        import inspect
+        import dataclasses
 
-        import gymnasium
-        import drivesim  # noqa: F401
-        from gymnasium.envs.registration import load_env_creator
+        from drivesim import EnvConfig
 
-        creator = load_env_creator(gymnasium.spec(DEFAULT_ENV_ID).entry_point)
-        params = inspect.signature(creator).parameters
-        names |= {n for n, p in params.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and n != "self"}
-    except Exception:
+        names |= {f.name for f in dataclasses.fields(EnvConfig)}
+    except Exception:  # drivesim missing or different: the documented names only
         pass
     return names
+
+
+def _check_drivesim_world(src: Path, kwargs: dict) -> None:
+    """Load the track and place the obstacles and start with drivesim itself, so that a bad
+    track name or obstacle is reported with this scenario file's name and field."""
+    try:
+        from drivesim import tracks as dtracks
+    except Exception:
+        return
+    track_spec = kwargs.get("track")
+    if track_spec is None:
+        return
+    try:
+        track = dtracks.load_track(track_spec)
+    except dtracks.TrackError as err:
+        raise ScenarioError(src, "env.track", str(err)) from None
+    if kwargs.get("obstacles"):
+        try:
+            dtracks.parse_obstacles(kwargs["obstacles"], track, "obstacles")
+        except dtracks.TrackError as err:
+            raise ScenarioError(src, "env.obstacles", str(err)) from None
+    start = kwargs.get("start")
+    if start is not None:
+        ok = (isinstance(start, dict) and {"x", "y"} <= set(start) <= {"x", "y", "heading"}
+              and all(_is_number(v) for v in start.values())) or \
+             (isinstance(start, list) and len(start) == 3 and all(_is_number(v) for v in start))
+        if not ok:
+            raise ScenarioError(src, "env.start", f"expected {{x = ..., y = ..., heading = degrees}} or "
+                                f"[x, y, heading_degrees], got {start!r}")
 
 
 def _resolve_track(src: Path, value: str) -> str:
@@ -380,6 +409,7 @@ def parse_scenario(data: dict, source: str | Path) -> Scenario:
             kwargs[key] = value
         if bare_id == DEFAULT_ENV_ID and "track" not in kwargs:
             raise ScenarioError(src, "env.track", "missing: which track to drive (a name, a .toml path or 'random:SEED')")
+        _check_drivesim_world(src, kwargs)
     elif bare_id.startswith("scenario/"):
         from scenarios.highway import HIGHWAY_SCENARIOS
 

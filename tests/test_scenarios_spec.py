@@ -134,3 +134,34 @@ def test_listing_prints_every_scenario_with_its_description(capsys):
     for s in scenarios.list_scenarios():
         line = next(l for l in out.splitlines() if l.split() and l.split()[0] == s.name)
         assert s.description in line
+
+
+@pytest.mark.parametrize(
+    "env_text, field, problem",
+    [
+        ('track = "ovall"', "env.track", "unknown built-in track"),
+        ('track = "oval"\nobstacles = [{s = 10.0, offset = 0.0, length = -1.0, width = 1.0}]', "env.obstacles", "length"),
+        ('track = "oval"\nobstacles = [{s = 10.0, size = 2.0}]', "env.obstacles", "size"),
+        ('track = "oval"\nstart = {x = 1.0}', "env.start", "expected"),
+        ('track = "oval"\nnum_rays = 0', "env.num_rays", "positive integer"),
+    ],
+)
+def test_drivesim_settings_are_checked_with_the_file_named(tmp_path, env_text, field, problem):
+    p = write(tmp_path, "world.toml", f'description = "x"\n[env]\n{env_text}\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(p)
+    assert info.value.field == field and str(p) in str(info.value) and problem in str(info.value)
+
+
+def test_track_path_is_relative_to_the_scenario_file(tmp_path):
+    import drivesim
+
+    src = drivesim.tracks.TRACK_DIR / "oval.toml" if hasattr(drivesim.tracks, "TRACK_DIR") else None
+    (tmp_path / "t").mkdir()
+    (tmp_path / "t" / "mine.toml").write_text(src.read_text())
+    sc = load_scenario(write(tmp_path, "s.toml", 'description = "x"\n[env]\ntrack = "t/mine.toml"\n'))
+    assert sc.env_kwargs["track"] == str((tmp_path / "t" / "mine.toml").resolve())
+    env = scenarios.make(sc)
+    obs, info = env.reset(seed=0)
+    assert info["track"] == "oval"
+    env.close()
