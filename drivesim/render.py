@@ -41,6 +41,7 @@ class Renderer:
         self.chase_scale = min(self.w, self.h) / chase_span  # px per metre in the chase view
         self.track: Track | None = None
         self._bg = None
+        self._grass = None
 
     # -- static layer ------------------------------------------------------------------
     def set_track(self, track: Track) -> None:
@@ -78,6 +79,43 @@ class Renderer:
         for c in self._obstacles:
             cv2.fillPoly(img, [_px(c, m)], OBSTACLE, cv2.LINE_AA, _SHIFT)
 
+    def _draw_static_near(self, img: np.ndarray, m: np.ndarray, scale: float, x: float, y: float) -> None:
+        """The chase view's static layer: only the stretches of track within sight, drawn as
+        strips (cheap whatever the track's size)."""
+        track = self.track
+        c = track.centerline
+        reach = math.hypot(self.w, self.h) / scale * 0.7 + track.width
+        near = (c[:, 0] - x) ** 2 + (c[:, 1] - y) ** 2 < reach * reach
+        idx = np.flatnonzero(near)
+        if len(idx):
+            n = len(c)
+            breaks = np.flatnonzero(np.diff(idx) > 1)
+            runs = np.split(idx, breaks + 1)
+            if len(runs) > 1 and runs[0][0] == 0 and runs[-1][-1] == n - 1:
+                runs = [np.concatenate([runs[-1], runs[0]])] + runs[1:-1]
+            wall_w = max(1, int(round(scale * 0.6)))
+            strips, walls = [], []
+            for r in runs:
+                closed = len(r) == n
+                ext = r if closed else np.concatenate([[r[0] - 1], r, [r[-1] + 1]]) % n
+                o = _px(self._outer[ext], m)
+                i = _px(self._inner[ext], m)
+                if closed:
+                    cv2.fillPoly(img, [o], ASPHALT, cv2.LINE_AA, _SHIFT)
+                    cv2.fillPoly(img, [i], GRASS, cv2.LINE_AA, _SHIFT)
+                else:
+                    strips.append(np.concatenate([o, i[::-1]]))
+                walls.append((o, closed))
+                walls.append((i, closed))
+            if strips:
+                cv2.fillPoly(img, strips, ASPHALT, cv2.LINE_AA, _SHIFT)
+            for pts, closed in walls:
+                cv2.polylines(img, [pts], closed, WALL, wall_w, cv2.LINE_AA, _SHIFT)
+        cv2.line(img, *[tuple(p) for p in _px(self._start_line, m)], START, max(1, int(round(scale * 0.6))),
+                 cv2.LINE_AA, _SHIFT)
+        for corners in self._obstacles:
+            cv2.fillPoly(img, [_px(corners, m)], OBSTACLE, cv2.LINE_AA, _SHIFT)
+
     # -- per frame ---------------------------------------------------------------------
     def draw(self, env) -> np.ndarray:
         if env.track is not self.track:
@@ -98,8 +136,11 @@ class Renderer:
             ax, ay = self.w / 2, self.h * 0.62
             m[0, 2] = ax - (m[0, 0] * x + m[0, 1] * y)
             m[1, 2] = ay - (m[1, 0] * x + m[1, 1] * y)
-            frame = np.empty((self.h, self.w, 3), np.uint8)
-            self._draw_static(frame, m, scale)
+            if self._grass is None:
+                self._grass = np.empty((self.h, self.w, 3), np.uint8)
+                self._grass[:] = GRASS
+            frame = self._grass.copy()
+            self._draw_static_near(frame, m, scale, x, y)
         lw = max(1, int(round(min(self.w, self.h) / 300)))
         # trail
         trail = env._trail[-600:]

@@ -20,12 +20,14 @@ __all__ = ["VideoWriter", "record_episode"]
 class VideoWriter:
     """Write RGB ``uint8`` frames of one size to an mp4 at ``fps`` frames per second.
 
-    ``codec`` is the ffmpeg encoder (``"libx264"``); ``preset`` and ``crf`` are libx264's.
+    ``codec`` is the ffmpeg encoder (``"libx264"``); ``preset`` and ``crf`` are libx264's. The
+    default ``"ultrafast"`` encodes a 400x400 frame in about 1 ms of CPU (``"veryfast"``: 1.6 ms)
+    for files about 4x larger (~1 MB a minute at 400x400); pass ``preset="veryfast"`` for small files.
     ``writer.codec`` tells what was used (``"libx264"`` or ``"mp4v"``). Use as a context manager
     or call :meth:`close`.
     """
 
-    def __init__(self, path: str | os.PathLike, fps: float, codec: str = "libx264", preset: str = "veryfast",
+    def __init__(self, path: str | os.PathLike, fps: float, codec: str = "libx264", preset: str = "ultrafast",
                  crf: int = 23):
         self.path = os.fspath(path)
         self.fps = float(fps)
@@ -100,7 +102,7 @@ class VideoWriter:
 
 def record_episode(env, policy: Callable[[Any], Any], path: str | os.PathLike, seed: int | None = None,
                    progress: bool = True, max_steps: int | None = None, codec: str = "libx264",
-                   preset: str = "veryfast", crf: int = 23) -> dict[str, Any]:
+                   preset: str = "ultrafast", crf: int = 23) -> dict[str, Any]:
     """Run one episode of ``env`` (created with ``render_mode="rgb_array"``) with ``policy``
     (a callable ``obs -> action``; its ``reset()`` is called first if it has one) and write
     every step's frame to ``path`` as an H.264 mp4 at ``env.metadata["render_fps"]``.
