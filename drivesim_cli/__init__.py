@@ -61,4 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `drivesim ... | head`: the reader left, which is no error
+        sys.stderr.close()
+        return 0
     return int(result or 0)
