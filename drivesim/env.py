@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC, Car, CarParams
 from .sensors import RaySensor
-from .tracks import Track, TrackError, generate_track, load_track, parse_obstacles
+from .tracks import Track, TrackError, generate_track, load_track, parse_obstacles, simplify_closed
 
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
 
@@ -254,6 +254,7 @@ class DriveEnv(gym.Env):
         space.iterations = 10
         static = space.static_body
         left, right = track.edges(track.half_width + WALL_RADIUS)
+        left, right = simplify_closed(left, 0.02), simplify_closed(right, 0.02)
         shapes = []
         wall_filter = pymunk.ShapeFilter(categories=CAT_WALL)
         for edge in (left, right):

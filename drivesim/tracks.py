@@ -280,37 +280,41 @@ def _segments_cross(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarr
 
 def _crossing_pairs(p0: np.ndarray, p1: np.ndarray, adjacent: int, closed_n: int | None = None,
                     ring_ids: np.ndarray | None = None, first_only: bool = True) -> list[tuple[int, int]]:
-    """Index pairs (i < j) of segments p0[i]-p1[i] and p0[j]-p1[j] that cross, skipping pairs
-    within ``adjacent`` indices of each other on the same ring (rings of length closed_n)."""
+    """Index pairs (i < j), sorted, of segments p0[i]-p1[i] and p0[j]-p1[j] that cross, skipping
+    pairs within ``adjacent`` indices of each other on the same ring (rings of length closed_n).
+
+    Sweep on x: segments sorted by their left end are compared, a chunk at a time, only with
+    the later ones that start before the chunk's right-most end.
+    """
     m = len(p0)
     lo = np.minimum(p0, p1)
     hi = np.maximum(p0, p1)
-    idx = np.arange(m)
-    ring = np.zeros(m, dtype=int) if ring_ids is None else ring_ids
+    ring = np.zeros(m, dtype=np.int64) if ring_ids is None else np.asarray(ring_ids)
     n = closed_n or m
-    pos = idx % n
+    pos = np.arange(m) % n
+    order = np.argsort(lo[:, 0], kind="stable")
+    lo_s, hi_s, ring_s, pos_s = lo[order], hi[order], ring[order], pos[order]
     found: list[tuple[int, int]] = []
-    chunk = 256
+    chunk = 128
     for c0 in range(0, m, chunk):
-        ci = idx[c0:c0 + chunk]
-        ov = ((lo[ci, None, 0] <= hi[None, :, 0]) & (hi[ci, None, 0] >= lo[None, :, 0])
-              & (lo[ci, None, 1] <= hi[None, :, 1]) & (hi[ci, None, 1] >= lo[None, :, 1]))
-        ov &= idx[None, :] > ci[:, None]
-        same = ring[ci, None] == ring[None, :]
-        dpos = np.abs(pos[ci, None] - pos[None, :])
+        c1 = min(c0 + chunk, m)
+        e = int(np.searchsorted(lo_s[:, 0], hi_s[c0:c1, 0].max(), side="right"))
+        a = np.arange(c0, c1)[:, None]
+        b = np.arange(c0, e)[None, :]
+        ov = ((b > a) & (lo_s[b, 0] <= hi_s[a, 0]) & (lo_s[b, 1] <= hi_s[a, 1]) & (hi_s[b, 1] >= lo_s[a, 1]))
+        dpos = np.abs(pos_s[a] - pos_s[b])
         dpos = np.minimum(dpos, n - dpos)
-        ov &= ~(same & (dpos <= adjacent))
+        ov &= ~((ring_s[a] == ring_s[b]) & (dpos <= adjacent))
         ii, jj = np.nonzero(ov)
         if len(ii) == 0:
             continue
-        ii = ci[ii]
-        hit = _segments_cross(p0[ii], p1[ii], p0[jj], p1[jj])
-        if np.any(hit):
-            for a, b in zip(ii[hit], jj[hit]):
-                found.append((int(a), int(b)))
-                if first_only:
-                    return found
-    return found
+        ia = order[ii + c0]
+        jb = order[jj + c0]
+        hit = _segments_cross(p0[ia], p1[ia], p0[jb], p1[jb])
+        for x, y in zip(ia[hit], jb[hit]):
+            found.append((int(min(x, y)), int(max(x, y))))
+    found.sort()
+    return found[:1] if first_only else found
 
 
 def _check_polyline_simple(src: str, pts: np.ndarray) -> None:
@@ -435,6 +439,38 @@ def parse_obstacles(obstacles: Any, track: Track, src: str = "obstacles") -> lis
 
 # ----------------------------------------------------------------------------------------
 # interpolation
+
+
+def simplify_closed(pts: np.ndarray, tol: float = 0.02, max_run: int = 24) -> np.ndarray:
+    """Drop vertices of the closed polyline ``pts`` while every dropped vertex stays within
+    ``tol`` metres of the chord that replaces it (at most ``max_run`` segments merged)."""
+    p = pts.tolist()
+    n = len(p)
+    keep = [0]
+    i = 0
+    while True:
+        ax, ay = p[i]
+        best = i + 1
+        for j in range(i + 2, min(i + max_run, n) + 1):
+            bx, by = p[j % n]
+            dx, dy = bx - ax, by - ay
+            length = math.hypot(dx, dy)
+            if length < 1e-9:
+                break
+            ok = True
+            for k in range(i + 1, j):
+                qx, qy = p[k]
+                if abs((qx - ax) * dy - (qy - ay) * dx) > tol * length:
+                    ok = False
+                    break
+            if not ok:
+                break
+            best = j
+        if best >= n:
+            break
+        keep.append(best)
+        i = best
+    return pts[keep]
 
 
 def _densify(pts: np.ndarray, spacing: float) -> np.ndarray:
