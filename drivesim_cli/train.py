@@ -71,6 +71,10 @@ def add_train_parser(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs (CSV only)")
     p.add_argument("--show-config", action="store_true", help="print the resolved config and exit")
+    p.add_argument("--heldout", type=int, default=0, metavar="N",
+                   help="drivesim envs: every --eval-every steps, drive N held-out generated tracks (never trained on), "
+                        "log lap completion to heldout.csv and TensorBoard, and keep the best checkpoint as best.pt")
+    p.add_argument("--eval-every", type=int, default=50_000, metavar="STEPS", help="held-out evaluation period (default 50,000)")
     p.set_defaults(func=run_train)
 
 
@@ -97,14 +101,36 @@ def run_train(args) -> int:
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
     print(f"drivesim train: {args.algo} on {args.env}, seed {args.seed}, config from {source}", file=sys.stderr)
+    env_kwargs = _env_kwargs(args.env_kwargs)
+    evaluator = _heldout_evaluator(args, env_kwargs)
     try:
         result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, episodes=args.episodes, out_dir=args.out,
-                              config=cfg, env_kwargs=_env_kwargs(args.env_kwargs), progress=not args.no_progress,
-                              tensorboard=not args.no_tensorboard)
+                              config=cfg, env_kwargs=env_kwargs, progress=not args.no_progress,
+                              tensorboard=not args.no_tensorboard, callback=evaluator, callback_every=args.eval_every)
     except agents.ConfigError as err:
         raise CLIError(str(err)) from None
+    finally:
+        if evaluator is not None:
+            evaluator.close()
     _summary(result)
     return 0
+
+
+def _heldout_evaluator(args, env_kwargs: dict):
+    """The held-out lap evaluation callback for drivesim envs (None when not asked for)."""
+    if args.heldout < 0 or args.eval_every <= 0:
+        raise CLIError("--heldout must be >= 0 and --eval-every > 0")
+    if not args.heldout:
+        return None
+    from drivesim_cli.driving import HeldoutEvaluator, is_drivesim_env
+
+    if not is_drivesim_env(args.env):
+        raise CLIError(f"--heldout applies to drivesim envs only, not {args.env!r}")
+    from drivesim.evaluation import heldout_tracks
+    from tqdm import tqdm
+
+    echo = (lambda msg: tqdm.write(msg, file=sys.stderr)) if not args.no_progress else (lambda msg: print(msg, file=sys.stderr))
+    return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard, echo=echo)
 
 
 def _summary(result) -> None:
