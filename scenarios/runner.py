@@ -11,6 +11,7 @@ import hashlib
 import math
 import multiprocessing
 import os
+import sys
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -259,13 +260,21 @@ def _run_task(task: tuple) -> RunResult:
 
 def _worker_init() -> None:
     # one thread per worker: the workers are the parallelism
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
+    # (set before anything imports torch: a checkpoint driver's torch then uses one thread)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
 
-        torch.set_num_threads(1)
-    except Exception:
-        pass
+
+def _start_method() -> str:
+    """``fork`` where it is safe and available (fast: nothing is imported again), else
+    ``spawn`` (torch in the parent may hold threads that a forked child would inherit
+    half-way). ``SCENARIOS_START_METHOD`` overrides."""
+    method = os.environ.get("SCENARIOS_START_METHOD")
+    if method:
+        return method
+    if "fork" in multiprocessing.get_all_start_methods() and "torch" not in sys.modules:
+        return "fork"
+    return "spawn"
 
 
 # -- baseline comparison --------------------------------------------------------------
@@ -324,7 +333,7 @@ def run_suite(
             if progress:
                 progress(r, len(results), len(tasks))
     else:
-        ctx = multiprocessing.get_context("spawn")
+        ctx = multiprocessing.get_context(_start_method())
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
             futures = [pool.submit(_run_task, task) for task in tasks]
             for fut in as_completed(futures):
