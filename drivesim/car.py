@@ -3,7 +3,8 @@
 Per physics sub-step (:meth:`Car.substep`):
 
 - steering moves towards the commanded angle at most ``steer_rate`` rad/s, up to ``max_steer``;
-- throttle in (0, 1] drives (force limited by ``max_drive_force`` and ``max_power``); a
+- throttle in (0, 1] drives (force limited by ``max_drive_force``, ``max_power`` and, like
+  traction control and ABS, ``traction_limit`` of the grip budget); a
   negative throttle brakes while the car rolls forward and then reverses (up to
   ``max_reverse_speed``); braking never reverses the direction of travel by itself;
 - aerodynamic drag ``drag * v|v|`` and rolling resistance ``rolling * m * g``;
@@ -59,6 +60,7 @@ class CarParams:
     max_reverse_force: float = 4000.0  # N
     max_reverse_speed: float = 8.0  # m/s
     mu: float = 1.0  # tyre-road friction coefficient on dry asphalt (times `friction`)
+    traction_limit: float = 0.8  # share of the grip budget drive and brakes may use (traction control, ABS)
     drag: float = 0.42  # N/(m/s)^2: 0.5 * rho * Cd * A
     rolling: float = 0.015  # rolling-resistance coefficient
     max_speed: float = 50.0  # m/s, hard cap (guards the physics against tunnelling)
@@ -138,7 +140,7 @@ class Car:
         if k is None or k[0] != dt:
             k = self._k = self._constants(dt)
         (_, steer_lim, max_steer, max_drive, max_power, max_brake, max_rev_f, max_rev_v, mu_mg, drag, roll_f, inv_m,
-         inv_i, a, b, bf0, br0, vmax2, vmax) = k
+         inv_i, a, b, bf0, br0, vmax2, vmax, f_cap) = k
         # steering with a rate limit
         steer = self.steer
         target = self.steer_cmd * max_steer
@@ -182,10 +184,10 @@ class Car:
                 braking = True
             elif v_long > -max_rev_v:
                 f = th * max_rev_f
-        if f > mu_mg:
-            f = mu_mg
-        elif f < -mu_mg:
-            f = -mu_mg
+        if f > f_cap:
+            f = f_cap
+        elif f < -f_cap:
+            f = -f_cap
         f_used = f
         # resistances (oppose motion)
         f -= drag * v_long * (v_long if v_long > 0.0 else -v_long)
@@ -259,7 +261,8 @@ class Car:
         return (dt, p.steer_rate * dt, p.max_steer, p.max_drive_force, p.max_power, p.max_brake_force,
                 p.max_reverse_force, p.max_reverse_speed, self.mu_eff * p.mass * G, p.drag, p.rolling * p.mass * G,
                 self.inv_m, self.inv_i, p.cg_to_front, p.cg_to_rear, self.mu_eff * self.n_front * dt,
-                self.mu_eff * self.n_rear * dt, p.max_speed * p.max_speed, p.max_speed)
+                self.mu_eff * self.n_rear * dt, p.max_speed * p.max_speed, p.max_speed,
+                p.traction_limit * self.mu_eff * p.mass * G)
 
     def read_state(self) -> tuple[float, float, float, float]:
         """``(x, y, heading, signed forward speed)``, read cheaply."""

@@ -64,7 +64,7 @@ class ReferenceDriver:
         L = track.length
         offset = np.zeros(n)
         hw = track.half_width
-        margin = 0.9
+        margin = 1.5  # wanted gap between the car's side and an obstacle, m
         need = car.width / 2 + margin
         for ob in self._obstacles:
             corners = ob.corners()

@@ -40,7 +40,9 @@ def test_reference_driver_laps_random_tracks_and_wet_ones():
     assert info["laps"] == 1 and info["collisions"] == 0
     _, dry, _ = lap(track="hairpins")
     _, wet, _ = lap(track="hairpins", friction=0.6)
+    _, ice, _ = lap(track="oval", friction=0.2)
     assert wet["laps"] == 1 and wet["collisions"] == 0
+    assert ice["laps"] == 1 and ice["collisions"] == 0
     assert wet["lap_times"][0] > dry["lap_times"][0]
 
 
