@@ -88,6 +88,28 @@ def bench_render(frames: int, size: int = 400, view: str = "track") -> tuple[flo
     return result["frames"] / wall, result["codec"]
 
 
+def reference_laps() -> list[tuple[str, float, float, int]]:
+    """``(track, length m, lap time s, collisions)`` of the reference driver's first lap
+    (episode seed 0) on every shipped track."""
+    import gymnasium as gym
+
+    import drivesim
+
+    out = []
+    for name in drivesim.list_tracks():
+        env = gym.make("drivesim/Track-v0", track=name, max_steps=10_000)
+        driver = drivesim.ReferenceDriver(env)
+        obs, info = env.reset(seed=0)
+        while True:
+            obs, _, term, trunc, info = env.step(driver(obs))
+            if info["laps"] >= 1 or term or trunc:
+                break
+        lap = info["lap_times"][0] if info["lap_times"] else float("nan")
+        out.append((name, env.unwrapped.track.length, lap, info["collisions"]))
+        env.close()
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3)
@@ -114,6 +136,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| simulated s / wall s | {d_sim:,.0f} | {h_sim:,.0f} | {d_sim / h_sim:.1f}x |")
     print(f"| render + {codec} encode, 400x400, frames / s (best; median) | track view {r_fps:,.0f}; {med(rd):,.0f} "
           f"/ chase view {c_fps:,.0f}; {med(rc):,.0f} | | |")
+    print()
+    print("| reference driver, first lap (seed 0) | length (m) | lap time (s) | mean speed (m/s) | collisions |")
+    print("|---|---|---|---|---|")
+    for name, length, lap, coll in reference_laps():
+        print(f"| {name} | {length:,.0f} | {lap:.2f} | {length / lap:.1f} | {coll} |")
     ok = d_sps >= 10_000 and d_sps >= 10 * h_sps and r_fps >= 300
     print("targets (>= 10,000 steps/s, >= 10x highway-env, >= 300 frames/s):", "met" if ok else "NOT met")
     return 0
