@@ -27,8 +27,10 @@ class OnlineAgent(Agent):
     def __init__(self, cfg: ACConfig, observation_space, action_space):
         super().__init__(cfg, observation_space, action_space)
         self.critic = QCritic(self.obs_dim, action_space, cfg.hidden_sizes, cfg.activation, cfg.ortho_init)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, eps=cfg.adam_eps, foreach=True)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, eps=cfg.adam_eps, foreach=True)
+        # one Adam, two parameter groups (alpha for the actor, beta for the critic): half the
+        # per-step optimiser overhead of two optimisers, same maths
+        self.optimizer = torch.optim.Adam([{"params": list(self.actor.parameters()), "lr": cfg.lr_actor},
+                                           {"params": list(self.critic.parameters()), "lr": cfg.lr_critic}], eps=cfg.adam_eps, foreach=True)
         self.lr_actor = schedule(cfg.lr_schedule, cfg.lr_actor)
         self.lr_critic = schedule(cfg.lr_schedule, cfg.lr_critic)
         self._next_action: np.ndarray | None = None  # a' sampled in the last update (SARSA)
@@ -36,17 +38,21 @@ class OnlineAgent(Agent):
         self._acc: dict[str, list[float]] = {}
 
     def _modules(self):
-        return {"actor": self.actor, "critic": self.critic, "actor_opt": self.actor_opt, "critic_opt": self.critic_opt}
+        return {"actor": self.actor, "critic": self.critic, "optimizer": self.optimizer}
 
     def act(self, obs, episode_start):
         self.obs_norm.update(obs)
         obs_n = self.obs_norm(obs)
         self._refresh_noise(episode_start)
-        action, _ = self.sample_actions(torch.from_numpy(obs_n))
-        a = action.numpy()
-        if self._next_action is not None:
-            keep = self._next_valid & ~episode_start
-            a[keep] = self._next_action[keep]
+        keep = self._next_valid & ~episode_start if self._next_action is not None else np.zeros(len(obs), bool)
+        if keep.all() and keep.size:  # every env continues: its action a' was drawn in the last update
+            a = self._next_action.copy()
+            self._noise_age += 1
+        else:
+            action, _ = self.sample_actions(torch.from_numpy(obs_n))
+            a = action.numpy()
+            if keep.any():
+                a[keep] = self._next_action[keep]
         return a, self.to_env(a), {"obs_n": obs_n}
 
     def actor_loss(self, obs: torch.Tensor, actions: torch.Tensor, multiplier: torch.Tensor):
@@ -65,11 +71,13 @@ class OnlineAgent(Agent):
         self._noise_age -= 1  # that draw was not an env step
         self._next_action = a_next.numpy()
         self._next_valid = ~rollout.dones[0]
-        with torch.no_grad():
-            target = r + cfg.gamma * (1.0 - term) * self.critic(s_next, self.to_env_torch(a_next))
-        q_sa = self.critic(s, self.to_env_torch(a))
+        n = len(s)
+        # q(s,a) and q(s',a') in one forward pass; only q(s,a) is trained
+        q_both = self.critic(torch.cat([s, s_next]), self.to_env_torch(torch.cat([a, a_next])))
+        q_sa, q_next = q_both[:n], q_both[n:].detach()
+        target = r + cfg.gamma * (1.0 - term) * q_next
         with torch.no_grad():  # the multiplier uses the critic before this step's update
-            mult = q_sa.detach().clone()
+            mult = q_sa.detach()
             if cfg.multiplier == "q-v":
                 mult = mult - self.critic.expected(s, self.actor, self.to_env_torch)
         critic_loss = 0.5 * ((target - q_sa) ** 2).mean()
@@ -77,19 +85,15 @@ class OnlineAgent(Agent):
         entropy = self.actor.dist(s).entropy().mean() if cfg.ent_coef else torch.zeros(())
         # Both steps from the same (s, a, r, s', a'), as section 4.1 computes both deltas
         # before applying them; the graphs are disjoint, so one backward serves both.
-        for g in self.critic_opt.param_groups:
-            g["lr"] = self.lr_critic(progress_remaining)
-        for g in self.actor_opt.param_groups:
-            g["lr"] = self.lr_actor(progress_remaining)
-        self.critic_opt.zero_grad(set_to_none=True)
-        self.actor_opt.zero_grad(set_to_none=True)
+        self.optimizer.param_groups[0]["lr"] = self.lr_actor(progress_remaining)
+        self.optimizer.param_groups[1]["lr"] = self.lr_critic(progress_remaining)
+        self.optimizer.zero_grad(set_to_none=True)
         (critic_loss + pg_loss - cfg.ent_coef * entropy).backward()
         if cfg.max_grad_norm > 0:
             nn.utils.clip_grad_norm_(self.critic.parameters(), cfg.max_grad_norm)
             nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm)
         self.before_actor_step()
-        self.critic_opt.step()
-        self.actor_opt.step()
+        self.optimizer.step()
 
         acc = self._acc
         for k, v in (("policy_loss", pg_loss.item()), ("value_loss", critic_loss.item()), ("q", q_sa.mean().item()), *extra.items()):
