@@ -5,8 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from dataclasses import dataclass, field, fields
-from typing import Any, Mapping, Sequence
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC, Car, CarParams
 from .sensors import RaySensor
-from .tracks import Track, TrackError, generate_track, load_track, parse_obstacles, simplify_closed
+from .tracks import Track, generate_track, load_track, parse_obstacles, parse_start, simplify_closed
 
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
 
@@ -229,13 +229,10 @@ class DriveEnv(gym.Env):
         self._renderer = None
         self.track: Track | None = None
         self.space: pymunk.Space | None = None
-        if not self._random_track:
-            try:
-                track = load_track(cfg.track if cfg.track is not None else "oval")
-            except TrackError:
-                raise
-            self._build_world(track)
         self._needs_reset = True
+        self._trail: list[tuple[float, float]] = []
+        if not self._random_track:
+            self._build_world(load_track(cfg.track if cfg.track is not None else "oval"))
 
     # -- world -------------------------------------------------------------------------
     def _build_world(self, track: Track) -> None:
@@ -245,9 +242,7 @@ class DriveEnv(gym.Env):
             track = track.with_obstacles(extra)
         if cfg.start is not None:
             track = dataclasses.replace(track)
-            from .tracks import _parse_start
-
-            track.start = _parse_start("start (env keyword)", cfg.start)
+            track.start = parse_start("start (env keyword)", cfg.start)
         self.track = track
         self.obstacles = list(track.obstacles)
         space = pymunk.Space()
@@ -420,7 +415,10 @@ class DriveEnv(gym.Env):
         if terminated or truncated:
             self._needs_reset = True
         if self.render_mode is not None:
-            self._trail.append((x, y))
+            trail = self._trail
+            trail.append((x, y))
+            if len(trail) > 4000:
+                del trail[:2000]
         obs, clearance = self._observe(x, y, ang, speed, 0.0 if hits else None)
         return obs, reward, terminated, truncated, self._info(speed, clearance)
 
@@ -543,6 +541,8 @@ class DriveEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn("drivesim: render() called with render_mode=None; pass render_mode='rgb_array'")
             return None
+        if not hasattr(self, "_laps"):
+            raise gym.error.ResetNeeded("drivesim: call reset() before render()")
         if self._renderer is None:
             from .render import Renderer
 

@@ -51,6 +51,7 @@ __all__ = [
     "list_tracks",
     "generate_track",
     "parse_obstacles",
+    "parse_start",
     "TRACK_DIR",
 ]
 
@@ -214,7 +215,7 @@ class Track:
         _check_edges(src, track)
         track.obstacles = tuple(parse_obstacles(obstacles, track, src))
         if start is not None:
-            track.start = _parse_start(src, start)
+            track.start = parse_start(src, start)
         return track
 
 
@@ -375,7 +376,8 @@ def _check_edges(src: str, track: Track) -> None:
                    f"(two parts of the track are closer than its width {track.width:g} m, or a bend is too tight)")
 
 
-def _parse_start(src: str, start: Any) -> tuple[float, float, float]:
+def parse_start(src: str, start: Any) -> tuple[float, float, float]:
+    """``(x, y, heading radians)`` from ``{x, y, heading}`` or ``[x, y, heading_degrees]``."""
     if isinstance(start, Mapping):
         unknown = set(start) - _START_KEYS
         if unknown:
