@@ -59,29 +59,59 @@ class LapTrial:
         return d
 
 
-def lap_trial(env: gym.Env, policy: Policy, seed: int = 0, reset_policy: bool = True) -> LapTrial:
-    """Drive ``env`` (a drivesim env, possibly wrapped) with ``policy`` until the first lap
-    is complete or the episode ends."""
+@dataclass
+class Episode:
+    """One driven episode as ``drivesim eval`` reports it."""
+
+    track: str
+    seed: int
+    episode_return: float
+    steps: int
+    laps: int
+    lap_times: list[float]
+    collisions: int
+    terminated: bool
+    truncated: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["lap_time"] = self.lap_times[0] if self.lap_times else None
+        return d
+
+
+def drive(env: gym.Env, policy: Policy, seed: int = 0, until_first_lap: bool = False) -> tuple[Episode, dict[str, Any]]:
+    """Drive ``env`` (a drivesim env, possibly wrapped) with ``policy`` until the episode ends
+    (or, with ``until_first_lap``, the first lap is complete). Returns the episode and the last info."""
     obs, info = env.reset(seed=seed)
-    if reset_policy and hasattr(policy, "reset"):
+    if hasattr(policy, "reset"):
         policy.reset()
     total, steps = 0.0, 0
-    while True:
+    terminated = truncated = False
+    while not (terminated or truncated):
         obs, reward, terminated, truncated, info = env.step(policy(obs))
         total += float(reward)
         steps += 1
-        if info["laps"] >= 1 or terminated or truncated:
+        if until_first_lap and info["laps"] >= 1:
             break
-    lap_done = info["laps"] >= 1
+    episode = Episode(track=str(info["track"]), seed=seed, episode_return=total, steps=steps, laps=int(info["laps"]),
+                      lap_times=[float(t) for t in info["lap_times"]], collisions=int(info["collisions"]),
+                      terminated=bool(terminated), truncated=bool(truncated))
+    return episode, info
+
+
+def lap_trial(env: gym.Env, policy: Policy, seed: int = 0) -> LapTrial:
+    """Drive ``env`` with ``policy`` until the first lap is complete or the episode ends."""
+    ep, info = drive(env, policy, seed, until_first_lap=True)
+    lap_done = ep.laps >= 1
     return LapTrial(
-        track=str(info["track"]),
+        track=ep.track,
         seed=seed,
-        completed=bool(lap_done and info["collisions"] == 0),
-        lap_time=float(info["lap_times"][0]) if lap_done else math.nan,
-        collisions=int(info["collisions"]),
+        completed=bool(lap_done and ep.collisions == 0),
+        lap_time=ep.lap_times[0] if lap_done else math.nan,
+        collisions=ep.collisions,
         lap_progress=1.0 if lap_done else float(info["lap_progress"]),
-        episode_return=total,
-        steps=steps,
+        episode_return=ep.episode_return,
+        steps=ep.steps,
     )
 
 

@@ -168,9 +168,10 @@ def run_resume(args) -> int:
 
 def add_eval_parser(sub) -> None:
     p = sub.add_parser("eval", help="evaluate a checkpoint deterministically")
-    p.add_argument("--checkpoint", required=True, help="checkpoint.pt, or its run directory")
+    p.add_argument("--checkpoint", required=True, help="checkpoint.pt, its run directory, or 'pretrained' (the shipped driver)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--env", help="evaluate on this env id instead of the checkpoint's (spaces must match)")
+    p.add_argument("--track", metavar="NAME|FILE", help="drivesim envs: drive this track (built-in name, .toml file or random:SEED)")
     p.add_argument("--env-kwargs", help="JSON object of keyword arguments for gymnasium.make (default: the checkpoint's)")
     p.add_argument("--seed", type=int, default=1_000_000, help="episode i is reset with seed + i")
     p.add_argument("--json", help="also write the returns and their statistics to this JSON file")
@@ -185,23 +186,78 @@ def run_eval(args) -> int:
     _register_envs()
     if args.episodes <= 0:
         raise CLIError("--episodes must be positive")
+    from drivesim_cli.checkpoints import resolve_checkpoint
+
     try:
-        policy = agents.load_policy(args.checkpoint)
+        policy = agents.load_policy(resolve_checkpoint(args.checkpoint))
     except agents.CheckpointError as err:
         raise CLIError(str(err)) from None
     if args.env:
         _check_env(args.env)
-    env_kwargs = _env_kwargs(args.env_kwargs) if args.env_kwargs else None
-    try:
-        returns = agents.evaluate(policy, episodes=args.episodes, seed=args.seed, env_id=args.env, env_kwargs=env_kwargs)
-    except agents.CheckpointError as err:
-        raise CLIError(str(err)) from None
     env_id = args.env or policy.env_id
+    env_kwargs = _env_kwargs(args.env_kwargs) if args.env_kwargs else None
+    episodes = None
+    from drivesim_cli.driving import is_drivesim_env
+
+    if is_drivesim_env(env_id):
+        env_id, env_kwargs, episodes = _drive_episodes(policy, env_id, env_kwargs, args)
+        returns = np.array([ep.episode_return for ep in episodes])
+    elif args.track:
+        raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
+    else:
+        try:
+            returns = agents.evaluate(policy, episodes=args.episodes, seed=args.seed, env_id=args.env, env_kwargs=env_kwargs)
+        except agents.CheckpointError as err:
+            raise CLIError(str(err)) from None
     print(f"{env_id}: {args.episodes} deterministic episodes, mean return {returns.mean():.2f} +/- {returns.std():.2f} (std)"
           f"  [min {returns.min():.2f}, max {returns.max():.2f}]")
+    report = {"env_id": env_id, "checkpoint": str(args.checkpoint), "algo": policy.algo, "episodes": args.episodes,
+              "seed": args.seed, "mean": float(returns.mean()), "std": float(returns.std()),
+              "returns": [float(x) for x in returns]}
+    if episodes is not None:
+        laps = np.array([ep.laps for ep in episodes])
+        clean = [ep for ep in episodes if ep.laps >= 1 and ep.collisions == 0]
+        first_laps = [ep.lap_times[0] for ep in episodes if ep.lap_times]
+        lap_text = f", mean first lap {np.mean(first_laps):.2f} s" if first_laps else ""
+        print(f"laps per episode {laps.mean():.2f}; {len(clean)}/{len(episodes)} episodes lapped without a collision{lap_text}")
+        report.update(env_kwargs=env_kwargs, mean_laps=float(laps.mean()), clean_lap_rate=len(clean) / len(episodes),
+                      per_episode=[ep.to_dict() for ep in episodes])
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"env_id": env_id, "checkpoint": str(args.checkpoint), "algo": policy.algo, "episodes": args.episodes,
-                                               "seed": args.seed, "mean": float(returns.mean()), "std": float(returns.std()),
-                                               "returns": [float(x) for x in returns]}, indent=2) + "\n")
+        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
     return 0
+
+
+def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args):
+    """Deterministic drivesim episodes, one at a time, with laps, lap times and collisions."""
+    import gymnasium as gym
+
+    from drivesim.evaluation import drive
+    from drivesim.tracks import TrackError
+
+    kwargs = dict(policy.env_kwargs if env_kwargs is None else env_kwargs)
+    if args.track:
+        env_id = "drivesim/Track-v0" if "RandomTrack" in env_id else env_id
+        kwargs.pop("track_seed_range", None)
+        kwargs["track"] = args.track
+    try:
+        env = gym.make(env_id, **kwargs)
+    except (TrackError, TypeError, ValueError) as err:
+        raise CLIError(f"cannot make env {env_id!r}: {err}") from None
+    try:
+        _check_policy_spaces(policy, env, env_id)
+        episodes = [drive(env, policy, seed=args.seed + i)[0] for i in range(args.episodes)]
+    finally:
+        env.close()
+    return env_id, kwargs, episodes
+
+
+def _check_policy_spaces(policy, env, env_id: str) -> None:
+    """The checkpoint's spaces must match the env's, as agents.evaluate checks them."""
+    from agents.checkpoint import CheckpointError, check_spaces, space_spec
+
+    try:
+        check_spaces({"observation_space": space_spec(policy.observation_space), "action_space": space_spec(policy.action_space),
+                      "env_id": policy.env_id}, env.observation_space, env.action_space, env_id)
+    except CheckpointError as err:
+        raise CLIError(str(err)) from None

@@ -1,0 +1,25 @@
+"""Checkpoint names the CLI understands beside paths: ``pretrained`` is the hybrid driver
+shipped with the package (trained by the command in ``drivesim_cli/pretrained/README.md``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from drivesim_cli import CLIError
+
+PRETRAINED_DIR = Path(__file__).parent / "pretrained"
+PRETRAINED = {"pretrained": "hybrid-driver.pt"}
+
+
+def resolve_checkpoint(name_or_path: str) -> Path:
+    """A shipped checkpoint's name, a checkpoint file, or a run directory holding checkpoint.pt."""
+    if name_or_path in PRETRAINED:
+        path = PRETRAINED_DIR / PRETRAINED[name_or_path]
+        if not path.is_file():
+            raise CLIError(f"--checkpoint {name_or_path}: the shipped checkpoint {path} is missing from this installation")
+        return path
+    path = Path(name_or_path)
+    if not path.exists():
+        names = ", ".join(PRETRAINED)
+        raise CLIError(f"--checkpoint {name_or_path!r}: no such file or directory (shipped checkpoints: {names})")
+    return path
