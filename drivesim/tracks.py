@@ -587,8 +587,9 @@ def generate_track(seed: int) -> Track:
     """A random closed track from ``seed`` (always valid; deterministic across processes).
 
     Star-shaped around the origin: 8 to 14 control points at jittered angles, radii between
-    roughly 40 and 170 m, width 10 to 14 m, minimum radius of curvature 12 m; invalid draws
-    are redrawn from the same seeded generator.
+    roughly 40 and 170 m, width 10 to 14 m, minimum radius of curvature 12 m (or the width),
+    driven clockwise or anticlockwise, starting at any control point; invalid draws are
+    redrawn from the same seeded generator.
     """
     seed = int(seed)
     rng = np.random.default_rng(seed)
@@ -597,10 +598,13 @@ def generate_track(seed: int) -> Track:
         k = int(rng.integers(8, 15))
         base = rng.uniform(90.0, 170.0)
         ang = 2 * np.pi * (np.arange(k) + rng.uniform(-0.3, 0.3, k)) / k
-        rad = base * rng.uniform(0.45, 1.0, k)
+        rad = base * rng.uniform(0.35, 1.0, k)
         width = float(rng.uniform(10.0, 14.0))
         pts = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
         pts = np.round(pts, 2)
+        if rng.random() < 0.5:  # clockwise half of the time
+            pts = pts[::-1]
+        pts = np.roll(pts, -int(rng.integers(0, k)), axis=0)  # start anywhere
         try:
             return Track.from_points(f"random:{seed}", width, pts, description=f"generated from seed {seed}",
                                      source=f"random:{seed}", min_radius=max(12.0, width))
