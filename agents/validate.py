@@ -158,7 +158,7 @@ def write_report(out: Path, protocols, records: list[dict], seeds: int, quick: b
             last = [b[-1, 0] for b in bs]
             cv = [np.std(r["returns"]) / abs(np.mean(r["returns"])) if np.mean(r["returns"]) else np.inf for r in rs]
             evals = [r["eval_mean"] for r in rs]
-            summary[a] = {"solved": sol, "blocks": bs, "evals": evals, "cv": cv}
+            summary[a] = {"solved": sol, "blocks": bs, "evals": evals, "cv": cv, "block": p.block}
             lines.append(f"| {a} | {len(rs)} | {sum(s is not None for s in sol)}/{len(rs)}: {', '.join('-' if s is None else str(s) for s in sol)} | "
                          f"{_ms(last)} | {_ms(cv, '{:.2f}')} | {', '.join(f'{e:.1f}' for e in evals)} | {_ms(evals)} | "
                          f"{_ms([r['steps'] for r in rs], '{:.0f}')} | {_ms([r['wall_seconds'] for r in rs], '{:.0f}')} |")
@@ -203,8 +203,10 @@ def _claims(claims: dict, protocols) -> list[str]:
                          f"solved by {sum(x is not None for x in cp['ac']['solved'])}/{len(cp['ac']['solved'])} seeds.")
         for a in ("hybrid-online", "hybrid"):
             if a in cp:
-                lines.append(f"- *The hybrid reaches about 200 from episode 400 on.* `{a}` block means over episodes {int(n * 0.4) * 100 // max(n, 1) * 10 if False else ''}"
-                             f"from 40% of training on: {_ms(blocks_mean(cp[a], int(n * 0.4)))}; solved by {sum(x is not None for x in cp[a]['solved'])}/{len(cp[a]['solved'])} seeds.")
+                k = int(n * 0.4)
+                lines.append(f"- *The hybrid reaches about 200 from episode 400 on.* `{a}` block means from episode "
+                             f"{k * cp[a]['block'] + 1} on: {_ms(blocks_mean(cp[a], k))}; solved by "
+                             f"{sum(x is not None for x in cp[a]['solved'])}/{len(cp[a]['solved'])} seeds.")
         if "ac" in cp:
             for a in ("hybrid-online", "hybrid"):
                 if a in cp:

@@ -1,7 +1,8 @@
 """CartPole-v1: `hybrid` (its shipped preset) against Stable-Baselines3 PPO with the
 rl-baselines3-zoo CartPole-v1 hyperparameters, in the same run, same evaluator.
 
-Both train with one torch thread. Every --eval-every env steps training pauses and the
+Both train with one torch thread, after a warm-up run of each. Every --eval-every env
+steps (the first rollout boundary at or after it) training pauses and the
 current deterministic policy plays 100 evaluation episodes (agents.evaluate, seeds
 1_000_000 + i); a run is solved at the first evaluation with mean >= 475. Wall time is
 the training time up to that evaluation, evaluation time excluded, for both.
@@ -104,11 +105,14 @@ def main() -> int:
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--sb3-seeds", type=int, default=5)
     p.add_argument("--budget", type=int, default=100_000)
-    p.add_argument("--eval-every", type=int, default=4096)
+    p.add_argument("--eval-every", type=int, default=2048)
     p.add_argument("--eval-episodes", type=int, default=100)
     p.add_argument("--json", type=Path)
     args = p.parse_args()
     torch.set_num_threads(1)
+    # warm up both code paths (lazy imports, allocator) so the first timed run is not penalised
+    run_hybrid(0, 2048, 10**9, 1)
+    run_sb3(0, 2048, 10**9, 1)
     results = []
     for seed in range(max(args.seeds, args.sb3_seeds)):
         if seed < args.seeds:
