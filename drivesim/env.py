@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import math
 import os
@@ -64,6 +65,9 @@ class EnvConfig:
     """Reward for driving one full track length forward (scaled per metre of progress)."""
     time_penalty: float = 0.0
     """Reward subtracted at every step."""
+    action_delay: int = 0
+    """Actuator delay in policy steps: each action takes effect this many steps later (zeros
+    before the first ones arrive)."""
     start_noise: float = 1.0
     """Scale of the random start perturbation drawn at reset: up to +-0.5 m sideways and +-3
     degrees of heading at 1.0; 0 starts exactly at the start pose."""
@@ -115,6 +119,7 @@ class EnvConfig:
         number("fov", 0.0, 360.0, lo_open=True)
         number("ray_range", 0.0, lo_open=True)
         integer("max_steps", 1)
+        integer("action_delay", 0)
         number("physics_hz", 0.0, lo_open=True)
         number("policy_hz", 0.0, lo_open=True)
         ratio = self.physics_hz / self.policy_hz
@@ -203,7 +208,7 @@ class DriveEnv(gym.Env):
     See :class:`EnvConfig`: ``track``, ``obstacles``, ``start``, ``friction``,
     ``sensor_noise``, ``sensor_dropout``, ``num_rays``, ``fov``, ``ray_range``,
     ``max_steps``, ``physics_hz`` (60), ``policy_hz`` (20), ``terminate_on_collision``,
-    ``collision_penalty``, ``progress_reward``, ``time_penalty``, ``start_noise``,
+    ``collision_penalty``, ``progress_reward``, ``time_penalty``, ``action_delay``, ``start_noise``,
     ``render_mode``, ``render_size``, ``render_view``. Unknown keywords raise ``TypeError``,
     bad values ``ValueError`` naming the key.
     """
@@ -351,6 +356,8 @@ class DriveEnv(gym.Env):
         self._collisions = 0
         self._needs_reset = False
         self._trail = [(x, y)]
+        d = self.config.action_delay
+        self._delayed = collections.deque([(0.0, 0.0)] * d) if d > 0 else None
         self._last_rays = None
         obs, clearance = self._observe(x, y, h, 0.0, None)
         return obs, self._info(0.0, clearance)
@@ -370,6 +377,9 @@ class DriveEnv(gym.Env):
             raise ValueError(f"drivesim: action must be finite, got {action!r}")
         steer = -1.0 if steer < -1.0 else (1.0 if steer > 1.0 else steer)
         throttle = -1.0 if throttle < -1.0 else (1.0 if throttle > 1.0 else throttle)
+        if self._delayed is not None:
+            self._delayed.append((steer, throttle))
+            steer, throttle = self._delayed.popleft()
         car = self.car
         car.steer_cmd = steer
         car.throttle = throttle

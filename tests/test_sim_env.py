@@ -336,3 +336,17 @@ def test_track_object_and_start_override():
     assert env.car.body.position.x == pytest.approx(t.centerline[100, 0])
     _, r, *_ = env.step([0.0, 1.0])
     assert r > 0
+
+
+def test_action_delay():
+    env = DriveEnv(start_noise=0.0, action_delay=2)
+    env.reset(seed=0)
+    for k in range(2):
+        _, _, _, _, info = env.step([0.0, 1.0])
+        assert info["speed"] == 0.0  # the throttle has not arrived yet
+    _, _, _, _, info = env.step([0.0, 0.0])
+    assert info["speed"] > 0.0
+    ref = DriveEnv(start_noise=0.0)
+    ref.reset(seed=0)
+    ref.step([0.0, 1.0])
+    assert ref.car.speed == pytest.approx(info["speed"])
