@@ -11,7 +11,9 @@ Per physics sub-step (:meth:`Car.substep`):
 - lateral tyre friction: an impulse at each axle cancels the wheel's sideways velocity
   (a 2x2 solve, so the car follows the bicycle-model line) as long as it stays inside the
   axle's grip budget ``mu * friction * N_axle * dt`` (a friction circle shared with the
-  longitudinal force); beyond it the impulse is clipped and the car skids.
+  longitudinal force; braking shifts load ``F * cg_height / wheelbase`` to the front axle,
+  drive to the rear); beyond it the impulse is clipped and the car skids: the front slides
+  (understeer) when cornering too fast, the rear (oversteer) when braking hard in a bend.
 
 Positive steering turns left (counter-clockwise: the world's y axis points up).
 """
@@ -52,6 +54,7 @@ class CarParams:
     mass: float = 1400.0  # kg
     wheelbase: float = 2.7  # m
     cg_to_front: float = 1.3  # m, centre of mass to front axle (rear: wheelbase - this)
+    cg_height: float = 0.55  # m: braking moves load to the front axle, driving to the rear
     max_steer: float = math.radians(30.0)  # rad, road-wheel angle at full lock
     steer_rate: float = math.radians(90.0)  # rad/s, steering rate limit
     max_drive_force: float = 7000.0  # N at the wheels, low speed
@@ -140,7 +143,7 @@ class Car:
         if k is None or k[0] != dt:
             k = self._k = self._constants(dt)
         (_, steer_lim, max_steer, max_drive, max_power, max_brake, max_rev_f, max_rev_v, mu_mg, drag, roll_f, inv_m,
-         inv_i, a, b, bf0, br0, vmax2, vmax, f_cap) = k
+         inv_i, a, b, bf0, br0, vmax2, vmax, f_cap, transfer) = k
         # steering with a rate limit
         steer = self.steer
         target = self.steer_cmd * max_steer
@@ -226,8 +229,10 @@ class Car:
         det = kff * krr - kfr * kfr
         jf = (-uf * krr + ur * kfr) / det
         jr = (-ur * kff + uf * kfr) / det
-        bf = bf0 * grip
-        br = br0 * grip
+        # load transfer: braking (f_used < 0) loads the front axle and unloads the rear
+        shift = transfer * f_used
+        bf = (bf0 - shift) * grip
+        br = (br0 + shift) * grip
         if jf > bf or jf < -bf or jr > br or jr < -br:
             jf = bf if jf > bf else (-bf if jf < -bf else jf)
             jr = (-ur - kfr * jf) / krr
@@ -262,7 +267,7 @@ class Car:
                 p.max_reverse_force, p.max_reverse_speed, self.mu_eff * p.mass * G, p.drag, p.rolling * p.mass * G,
                 self.inv_m, self.inv_i, p.cg_to_front, p.cg_to_rear, self.mu_eff * self.n_front * dt,
                 self.mu_eff * self.n_rear * dt, p.max_speed * p.max_speed, p.max_speed,
-                p.traction_limit * self.mu_eff * p.mass * G)
+                p.traction_limit * self.mu_eff * p.mass * G, self.mu_eff * dt * p.cg_height / p.wheelbase)
 
     def read_state(self) -> tuple[float, float, float, float]:
         """``(x, y, heading, signed forward speed)``, read cheaply."""

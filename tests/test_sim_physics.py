@@ -151,3 +151,20 @@ def test_speed_is_capped_and_state_stays_finite():
         car.substep(DT)
     x, y = car.position
     assert math.isfinite(x) and math.isfinite(y) and math.isfinite(car.heading)
+
+
+def test_braking_hard_in_a_bend_unloads_the_rear_and_it_slides():
+    def corner(brake):
+        car = make_car(speed=20.0)
+        run(car, 0.4, 0.0, 0.6)
+        worst = 0.0
+        car.set_controls(0.4, -1.0 if brake else 0.0)
+        for _ in range(60):
+            car.substep(DT)
+            worst = max(worst, abs(car.rear_slip))
+        return worst, car.heading
+
+    rear_braking, yaw_braking = corner(True)
+    rear_coasting, yaw_coasting = corner(False)
+    assert rear_coasting < 0.1  # the rear holds while coasting round
+    assert rear_braking > 2.0 and yaw_braking > yaw_coasting  # the tail steps out
