@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -28,11 +29,14 @@ def run(suite: str, driver: str, workers: int) -> dict:
         out = Path(tmp) / "r.json"
         cmd = [sys.executable, "-m", "drivesim_cli", "regress", "--suite", suite, "--driver", driver,
                "--workers", str(workers), "--json", str(out), "-q"]
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
         wall = time.perf_counter() - t0
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
         data = json.loads(out.read_text()) if out.exists() else {}
-    return {"driver": driver, "workers": workers, "wall": wall, "rc": proc.returncode,
+    return {"driver": driver, "workers": workers, "wall": wall, "cpu": cpu, "rc": proc.returncode,
             "runs": len(data.get("runs", [])), "scenarios": len({r["scenario"] for r in data.get("runs", [])}),
             "counts": data.get("counts", {}),
             "failed_scenarios": sorted({f["run"].split("/")[0] for f in data.get("failures", [])}),
@@ -59,12 +63,12 @@ def main() -> int:
     print(f"suite `{args.suite}` ({ref2['runs']} runs), {os.cpu_count()} cores, load average {load:.1f} at start, "
           f"best of {args.repeats}")
     print()
-    print("| command | wall time | exit | result |")
-    print("|---|---|---|---|")
+    print("| command | wall time | CPU time (all processes) | exit | result |")
+    print("|---|---|---|---|---|")
     for r in (ref2, ref1, rnd):
         counts = ", ".join(f"{n} {k.lower()}" for k, n in sorted(r["counts"].items()) if n)
         print(f"| `drivesim regress --suite {args.suite} --driver {r['driver']} --workers {r['workers']}` "
-              f"| {r['wall']:.1f} s | {r['rc']} | {counts} |")
+              f"| {r['wall']:.1f} s | {r['cpu']:.1f} s | {r['rc']} | {counts} |")
     print()
     print(f"budget ratio (reference, 2 workers / 120 s): {ref2['wall'] / BUDGET_S:.2f}; "
           f"parallel speed-up (1 worker / 2 workers): {ref1['wall'] / ref2['wall']:.2f}x")

@@ -265,6 +265,26 @@ def _worker_init() -> None:
         os.environ.setdefault(var, "1")
 
 
+def _cost(task: tuple) -> float:
+    """A rough guess of a run's wall time, to start the longest first."""
+    sc = task[0]
+    steps = sc.max_steps or sc.env_kwargs.get("max_steps") or 2000
+    return steps * (20.0 if sc.family == "highway-env" else 1.0)
+
+
+def _preload(suite: Suite) -> None:
+    families = {sc.family for sc in suite.scenarios}
+    try:
+        if "drivesim" in families:
+            import drivesim  # noqa: F401
+        if "highway-env" in families:
+            import highway_env  # noqa: F401
+
+            import scenarios.highway  # noqa: F401
+    except ImportError:
+        pass
+
+
 def _start_method() -> str:
     """``fork`` where it is safe and available (fast: nothing is imported again), else
     ``spawn`` (torch in the parent may hold threads that a forked child would inherit
@@ -333,9 +353,13 @@ def run_suite(
             if progress:
                 progress(r, len(results), len(tasks))
     else:
-        ctx = multiprocessing.get_context(_start_method())
+        method = _start_method()
+        if method == "fork":
+            _preload(suite)  # forked workers inherit the imports
+        ctx = multiprocessing.get_context(method)
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
-            futures = [pool.submit(_run_task, task) for task in tasks]
+            # the longest runs first, so that the workers finish together
+            futures = [pool.submit(_run_task, task) for task in sorted(tasks, key=_cost, reverse=True)]
             for fut in as_completed(futures):
                 r = fut.result()
                 results.append(r)
