@@ -43,6 +43,11 @@ def _make_env(env_id: str, kwargs: dict[str, Any]):
     import drivesim  # noqa: F401  (registers the drivesim ids)
     from drivesim.tracks import TrackError
 
+    if ":" not in env_id and env_id not in gym.registry:
+        try:  # highway-env's ids (racetrack-v0, ...) are registered when it is imported
+            import highway_env  # noqa: F401
+        except ImportError:
+            pass
     try:
         return gym.make(env_id, **kwargs)
     except TrackError as err:
