@@ -1,0 +1,159 @@
+"""Learning to drive: the hybrid agent (its shipped preset) against this project's PPO and
+Stable-Baselines3 PPO on ``drivesim/RandomTrack-v0``, at the same budget of env steps, in
+the same run, judged by the same held-out evaluation; the reference driver's lap time is
+the yardstick.
+
+Every ``--eval-every`` env steps training pauses and the current deterministic policy
+drives one lap trial on each of ``--heldout`` generated tracks never trained on (generator
+seeds from 1,000,000 up): success is a lap without touching a wall. A run reaches the
+target at the first evaluation with at least ``--target`` completion; its wall time is the
+training time up to then, evaluation excluded, for every learner alike. SB3 PPO uses the
+same rollout and optimiser settings as the presets (8 envs x 128 steps, 10 epochs of 256,
+lr 3e-4 linear, gamma 0.995, GAE 0.95, clip 0.2) with ``VecNormalize`` for the observations,
+since this project's agents normalise observations too. One torch thread each.
+
+    python bench/bench_driving.py --seeds 3 --steps 600000 --json bench/results/driving.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import agents  # noqa: E402
+import drivesim  # noqa: E402
+from drivesim.evaluation import heldout_tracks, lap_trials, relative_lap_times, summary  # noqa: E402
+
+ENV = "drivesim/RandomTrack-v0"
+
+
+def _record(evals: list, steps: int, train_s: float, trials, reference) -> dict:
+    s = summary(trials)
+    rel = relative_lap_times(trials, reference)
+    row = {"steps": steps, "train_seconds": round(train_s, 2), "completion": s["completion"],
+           "mean_lap_time": None if math.isnan(s["mean_lap_time"]) else round(s["mean_lap_time"], 3),
+           "lap_time_ratio": round(float(np.mean(rel)), 4) if rel else None}
+    evals.append(row)
+    print(f"    {steps:>8,} steps {train_s:7.1f} s  completion {s['completion']:.0%}  "
+          f"lap/ref {row['lap_time_ratio']}", flush=True)
+    return row
+
+
+def run_ours(algo: str, seed: int, steps: int, every: int, tracks, reference, target: float) -> dict:
+    evals: list = []
+
+    def cb(state):
+        pol = state.policy()
+        _record(evals, state.steps, state.train_seconds, lap_trials(lambda env: pol, tracks), reference)
+        return False
+
+    agents.train(ENV, algo, seed=seed, steps=steps, progress=False, tensorboard=False, callback=cb, callback_every=every)
+    return {"learner": algo, "seed": seed, "evals": evals, **_reached(evals, target)}
+
+
+def run_sb3(seed: int, steps: int, every: int, tracks, reference, target: float) -> dict:
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = VecNormalize(make_vec_env(ENV, n_envs=8, seed=seed), norm_obs=True, norm_reward=False)
+    lin = lambda f: f * 3e-4  # noqa: E731  (SB3 passes the remaining fraction)
+    model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=10, learning_rate=lin, gamma=0.995,
+                gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5,
+                policy_kwargs={"net_arch": [64, 64], "activation_fn": torch.nn.Tanh}, seed=seed, verbose=0, device="cpu")
+    evals: list = []
+
+    class Evaluate(BaseCallback):
+        def __init__(self):
+            super().__init__()
+            self.next_eval, self.train_s, self.t0 = every, 0.0, time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            self.train_s += time.perf_counter() - self.t0
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += every
+                obs_rms = venv.obs_rms
+
+                def policy(obs):
+                    norm = np.clip((obs - obs_rms.mean) / np.sqrt(obs_rms.var + venv.epsilon), -venv.clip_obs, venv.clip_obs)
+                    return model.predict(norm.astype(np.float32), deterministic=True)[0]
+
+                _record(evals, self.num_timesteps, self.train_s, lap_trials(lambda env: policy, tracks), reference)
+            self.t0 = time.perf_counter()
+
+    model.learn(total_timesteps=steps, callback=Evaluate())
+    venv.close()
+    return {"learner": "sb3-ppo", "seed": seed, "evals": evals, **_reached(evals, target)}
+
+
+def _reached(evals: list, target: float) -> dict:
+    for e in evals:
+        if e["completion"] >= target:
+            return {"reached": True, "steps_to_target": e["steps"], "seconds_to_target": e["train_seconds"],
+                    "lap_time_ratio_at_target": e["lap_time_ratio"]}
+    return {"reached": False, "steps_to_target": None, "seconds_to_target": None, "lap_time_ratio_at_target": None}
+
+
+def _median(values):
+    values = [v for v in values if v is not None]
+    return statistics.median(values) if values else None
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=600_000, help="env-step budget of every learner")
+    ap.add_argument("--eval-every", type=int, default=50_000)
+    ap.add_argument("--heldout", type=int, default=20)
+    ap.add_argument("--target", type=float, default=0.9, help="held-out clean-lap completion to reach")
+    ap.add_argument("--learners", default="hybrid,ppo,sb3-ppo")
+    ap.add_argument("--json", type=Path)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    tracks = heldout_tracks(args.heldout)
+    t = time.perf_counter()
+    reference = lap_trials(lambda env: drivesim.ReferenceDriver(env), tracks)
+    ref = summary(reference)
+    print(f"reference driver: {ref['completion']:.0%} clean laps, mean lap {ref['mean_lap_time']:.2f} s "
+          f"({time.perf_counter() - t:.1f} s)", flush=True)
+    runs = []
+    for learner in args.learners.split(","):
+        for seed in range(args.seeds):
+            print(f"{learner} seed {seed}", flush=True)
+            if learner == "sb3-ppo":
+                runs.append(run_sb3(seed, args.steps, args.eval_every, tracks, reference, args.target))
+            else:
+                runs.append(run_ours(learner, seed, args.steps, args.eval_every, tracks, reference, args.target))
+            if args.json:  # partial results survive an interrupted benchmark
+                args.json.parent.mkdir(parents=True, exist_ok=True)
+                args.json.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
+                                                 "reference": ref, "runs": runs}, indent=2))
+    print(f"\n{'learner':8s} {'reached':>8s} {'median steps':>13s} {'median s':>9s} {'lap/ref':>8s}")
+    by = {}
+    for r in runs:
+        by.setdefault(r["learner"], []).append(r)
+    for learner, rs in by.items():
+        n = sum(r["reached"] for r in rs)
+        print(f"{learner:8s} {n:>5d}/{len(rs):<2d} {_median([r['steps_to_target'] for r in rs]) or '-':>13} "
+              f"{_median([r['seconds_to_target'] for r in rs]) or '-':>9} {_median([r['lap_time_ratio_at_target'] for r in rs]) or '-':>8}")
+    hyb, sb3 = _median([r["seconds_to_target"] for r in by.get("hybrid", [])]), _median([r["seconds_to_target"] for r in by.get("sb3-ppo", [])])
+    if hyb and sb3:
+        print(f"hybrid / SB3 PPO wall time to the target (medians): {hyb / sb3:.2f}")
+
+
+if __name__ == "__main__":
+    main()
