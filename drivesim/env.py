@@ -205,12 +205,29 @@ class DriveEnv(gym.Env):
 
     ## Arguments
 
-    See :class:`EnvConfig`: ``track``, ``obstacles``, ``start``, ``friction``,
-    ``sensor_noise``, ``sensor_dropout``, ``num_rays``, ``fov``, ``ray_range``,
-    ``max_steps``, ``physics_hz`` (60), ``policy_hz`` (20), ``terminate_on_collision``,
-    ``collision_penalty``, ``progress_reward``, ``time_penalty``, ``action_delay``, ``start_noise``,
-    ``render_mode``, ``render_size``, ``render_view``. Unknown keywords raise ``TypeError``,
-    bad values ``ValueError`` naming the key.
+    | keyword                  | default  | meaning                                                        |
+    |--------------------------|----------|----------------------------------------------------------------|
+    | `track`                  | "oval"   | built-in name, `.toml` path, `Track`, or "random:SEED"         |
+    | `obstacles`              | None     | extra boxes (track-file format: x, y or s, offset; length, width, angle) |
+    | `start`                  | None     | start pose `(x, y, heading_deg)` or `{x, y, heading}`          |
+    | `friction`               | 1.0      | tyre grip multiplier                                           |
+    | `sensor_noise`           | 0.0      | ray noise std, metres                                          |
+    | `sensor_dropout`         | 0.0      | probability a ray reads max range                              |
+    | `num_rays`, `fov`, `ray_range` | 16, 240.0, 50.0 | rays, field of view (degrees), range (metres)       |
+    | `max_steps`              | 2000     | truncation                                                     |
+    | `physics_hz`, `policy_hz`| 60, 20   | physics and action rates (a whole multiple); render_fps = policy_hz |
+    | `terminate_on_collision` | True     | end the episode at a contact                                   |
+    | `collision_penalty`      | 10.0     | per new contact                                                |
+    | `progress_reward`        | 100.0    | for one lap of progress                                        |
+    | `time_penalty`           | 0.0      | per step                                                       |
+    | `action_delay`           | 0        | actuator delay, policy steps                                   |
+    | `start_noise`            | 1.0      | scale of the random start perturbation                         |
+    | `render_mode`            | None     | None or "rgb_array"                                            |
+    | `render_size`            | 400      | pixels: int or (width, height)                                 |
+    | `render_view`            | "track"  | "track" (whole track) or "chase" (follows the car)             |
+
+    :class:`EnvConfig` documents each. Unknown keywords raise ``TypeError``, bad values
+    ``ValueError`` naming the key, bad tracks :class:`drivesim.TrackError`.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
