@@ -75,6 +75,7 @@ class CommonConfig:
 class ACConfig(CommonConfig):
     """Vanilla actor-critic (eq. 16-17): one update per env step, SARSA action-value critic."""
 
+    max_grad_norm: float = _f(0.0, "Clip the gradient norm of each network to this value (<= 0 disables; eq. 16-17 have no clipping).")
     lr_actor: float = _f(1e-3, "Actor learning rate alpha (Adam).")
     lr_critic: float = _f(5e-3, "Critic learning rate beta (Adam).")
     lr_schedule: str = _f("constant", "Learning-rate schedule over the budget.", ("constant", "linear"))

@@ -19,6 +19,7 @@ def add_validate_parser(sub) -> None:
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes (default: min(2, cores))")
     p.add_argument("--algos", default="ac,hybrid-online,hybrid,ppo", help="comma-separated subset of the algorithms")
     p.add_argument("--envs", default="CartPole-v1,MountainCarContinuous-v0", help="comma-separated subset of the two envs")
+    p.add_argument("--report-only", action="store_true", help="train nothing: write the report from the finished runs in DIR")
     p.set_defaults(func=run_validate)
 
 
@@ -36,5 +37,6 @@ def run_validate(args) -> int:
     bad = [e for e in envs if e not in known]
     if bad:
         raise CLIError(f"unknown env {bad[0]!r} for validate; the protocol covers {', '.join(sorted(known))}")
-    run_validation(args.out, seeds=args.seeds, quick=args.quick, workers=args.workers, algos=algos, env_ids=envs)
+    run_validation(args.out, seeds=args.seeds, quick=args.quick, workers=args.workers, algos=algos, env_ids=envs,
+                   report_only=args.report_only)
     return 0

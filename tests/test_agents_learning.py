@@ -54,3 +54,23 @@ def test_training_writes_logs(tmp_path):
     # the written config.toml is itself a valid --config
     cfg, _ = agents.resolve_config("hybrid", "CartPole-v1", tmp_path / "config.toml")
     assert cfg.n_steps == 32
+
+
+@pytest.mark.parametrize("env", ["CartPole-v1", "Pendulum-v1"])
+@pytest.mark.parametrize("algo,overrides", [
+    ("hybrid", {"critic": "q", "multiplier": "q"}),
+    ("hybrid", {"critic": "q", "multiplier": "q-v"}),
+    ("hybrid", {"critic": "v", "multiplier": "q-v"}),
+    ("hybrid", {"critic": "v", "multiplier": "q"}),
+    ("ac", {"multiplier": "q-v"}),
+    ("hybrid-online", {"multiplier": "q"}),
+])
+def test_every_critic_and_multiplier_runs_on_discrete_and_continuous(tmp_path, env, algo, overrides):
+    base = {"num_envs": 2, "n_steps": 64, "batch_size": 64, "log_interval": 128} if algo == "hybrid" else {"log_interval": 100}
+    agents.train(env, algo, seed=0, steps=256 if algo == "hybrid" else 200, out_dir=tmp_path, progress=False,
+                 tensorboard=False, overrides={**base, **overrides})
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "metrics.csv")))
+    assert rows and np.isfinite(float(rows[-1]["policy_loss"])) and np.isfinite(float(rows[-1]["value_loss"]))
+    if algo != "ac":
+        assert rows[-1]["clipfrac"] != ""
