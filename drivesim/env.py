@@ -16,7 +16,7 @@ from gymnasium import spaces
 
 from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC, Car, CarParams
 from .sensors import RaySensor
-from .tracks import Track, generate_track, load_track, parse_obstacles, parse_start, simplify_closed
+from .tracks import Track, check_start, generate_track, load_track, parse_obstacles, parse_start, simplify_closed
 
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
 
@@ -265,6 +265,8 @@ class DriveEnv(gym.Env):
         if cfg.start is not None:
             track = dataclasses.replace(track)
             track.start = parse_start("start (env keyword)", cfg.start)
+        if cfg.start is not None or extra:
+            check_start("start (env keyword)" if cfg.start is not None else "obstacles (env keyword)", track)
         self.track = track
         self.obstacles = list(track.obstacles)
         space = pymunk.Space()

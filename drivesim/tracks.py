@@ -52,6 +52,7 @@ __all__ = [
     "generate_track",
     "parse_obstacles",
     "parse_start",
+    "check_start",
     "TRACK_DIR",
 ]
 
@@ -216,6 +217,7 @@ class Track:
         track.obstacles = tuple(parse_obstacles(obstacles, track, src))
         if start is not None:
             track.start = parse_start(src, start)
+        check_start(src, track)
         return track
 
 
@@ -395,6 +397,20 @@ def parse_start(src: str, start: Any) -> tuple[float, float, float]:
     else:
         raise _err(src, "start", f"must be a table {{x, y, heading}} or [x, y, heading_degrees], got {start!r}")
     return x, y, math.radians(h)
+
+
+def check_start(src: str, track: Track, fld: str = "start") -> None:
+    """The start pose must lie on the track, clear of the walls and of every obstacle."""
+    x, y, _ = track.start_pose
+    _, _, lat = track.project(x, y)
+    room = track.half_width - 1.0  # the car is 1.8 m wide
+    if abs(lat) > room:
+        raise _err(src, fld, f"({x:g}, {y:g}) is {abs(lat):.1f} m from the centreline: the car does not fit "
+                   f"there (at most {max(room, 0):.1f} m on a {track.width:g} m-wide track)")
+    for i, ob in enumerate(track.obstacles):
+        reach = math.hypot(ob.length, ob.width) / 2 + 2.25 + 0.5  # obstacle and car half-diagonals
+        if math.hypot(ob.x - x, ob.y - y) < reach:
+            raise _err(src, f"obstacles[{i}]", f"overlaps the start pose ({x:g}, {y:g})")
 
 
 def parse_obstacles(obstacles: Any, track: Track, src: str = "obstacles") -> list[Obstacle]:

@@ -140,6 +140,10 @@ def test_bad_kwargs_name_the_key():
             gym.make("drivesim/Track-v0", **{key: value})
     with pytest.raises(ValueError, match="render_mode="):
         DriveEnv(render_mode="human")
+    with pytest.raises(drivesim.TrackError, match="start \\(env keyword\\): start: .* does not fit"):
+        DriveEnv(start=(0.0, 30.0, 0.0))
+    with pytest.raises(drivesim.TrackError, match="obstacles\\[0\\]: overlaps the start pose"):
+        DriveEnv(obstacles=[{"s": 0.0, "offset": 0.0, "length": 2.0, "width": 2.0}])
     with pytest.raises(drivesim.TrackError, match="nope: track: unknown built-in track"):
         gym.make("drivesim/Track-v0", track="nope")
     with pytest.raises(TypeError, match="'track' is not accepted"):

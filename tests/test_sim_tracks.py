@@ -92,6 +92,9 @@ def test_loading_by_path_and_optional_fields(tmp_path):
         ('name = "x"\nwidth = 10.0\ncenterline = ' + SQUARE + '\n[start]\nx = 1.0', "start", "missing 'y'"),
         ('name = "x"\nwidth = 10.0\ncenterline = ' + SQUARE + '\n[start]\nx = 1.0\ny = 1.0\nheading = "north"', "start.heading", "number"),
         ('name = "x"\nwidth = [10.0]\ncenterline = ' + SQUARE, "width", "must be a number"),
+        ('name = "x"\nwidth = 10.0\ncenterline = ' + SQUARE + '\n[start]\nx = 50.0\ny = 50.0', "start", "does not fit"),
+        ('name = "x"\nwidth = 10.0\ncenterline = ' + SQUARE + '\n[[obstacles]]\nx = 1.0\ny = 0.5\nlength = 1\nwidth = 1',
+         "obstacles[0]", "overlaps the start pose"),
     ],
 )
 def test_bad_files_name_the_file_the_field_and_the_problem(tmp_path, body, field, problem):
