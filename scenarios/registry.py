@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import copy
 import difflib
 import functools
 from pathlib import Path
@@ -66,7 +67,7 @@ def get_scenario(name_or_path: str, base: Path | None = None) -> Scenario:
 def resolve_env(name_or_path: str) -> tuple[str, dict[str, Any]]:
     """``(gym_id, env_kwargs)`` of a scenario, for ``gymnasium.make(gym_id, **env_kwargs)``."""
     sc = get_scenario(name_or_path)
-    return sc.gym_id(), dict(sc.env_kwargs)
+    return sc.gym_id(), copy.deepcopy(sc.env_kwargs)
 
 
 def make(name_or_path: str | Scenario, **overrides: Any):
@@ -74,7 +75,7 @@ def make(name_or_path: str | Scenario, **overrides: Any):
     import gymnasium
 
     sc = name_or_path if isinstance(name_or_path, Scenario) else get_scenario(name_or_path)
-    return gymnasium.make(sc.gym_id(), **{**sc.env_kwargs, **overrides})
+    return gymnasium.make(sc.gym_id(), **{**copy.deepcopy(sc.env_kwargs), **overrides})
 
 
 # -- suites ---------------------------------------------------------------------------
@@ -141,7 +142,7 @@ def _make_scenario_env(scenario: str, **overrides: Any):
         importlib.import_module(module)
     spec = gymnasium.spec(gid)
     creator = load_env_creator(spec.entry_point) if isinstance(spec.entry_point, str) else spec.entry_point
-    return creator(**{**(spec.kwargs or {}), **sc.env_kwargs, **overrides})
+    return creator(**{**(spec.kwargs or {}), **copy.deepcopy(sc.env_kwargs), **overrides})
 
 
 def register_envs() -> None:

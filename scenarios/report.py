@@ -46,6 +46,10 @@ def format_table(result: SuiteResult) -> str:
         lines.append(f"FAILED: {len(result.failures)} run(s)")
         for r in result.failures:
             lines.append(f"  {r.key} [{r.verdict}]: " + "; ".join(r.reasons()))
+        hash_only = [r for r in result.failures if r.hash_only]
+        if hash_only:
+            lines.append(f"{len(hash_only)} of them changed trajectory only, every metric within tolerance: if the "
+                         "change of the simulator or policy is deliberate, re-record with --update-baseline")
     else:
         lines.append("PASSED")
     return "\n".join(lines)

@@ -50,6 +50,12 @@ class RunResult:
         return self.status in ("fail", "error") or bool(self.regressions)
 
     @property
+    def hash_only(self) -> bool:
+        """Failed only because the trajectory hash changed (every metric within tolerance)."""
+        return (self.status in ("pass", "xfail", "xpass") and bool(self.regressions)
+                and all(r.startswith("trajectory hash changed") for r in self.regressions))
+
+    @property
     def verdict(self) -> str:
         if self.status == "error":
             return "ERROR"
@@ -63,7 +69,10 @@ class RunResult:
         out = []
         if self.error:
             out.append(self.error.strip().splitlines()[-1])
-        out += self.criteria_failures
+        if self.status == "xfail":
+            out += [f"(expected) {c}" for c in self.criteria_failures]
+        else:
+            out += self.criteria_failures
         out += self.regressions
         return out
 

@@ -116,6 +116,11 @@ def test_changed_trajectory_is_flagged_by_its_hash(suite_file, tmp_path):
     # ... so only the hash catches it, and the suite fails naming the runs
     assert not changed.passed
     assert [r.key for r in changed.failures] == ["oval-lap/seed=0", "oval-lap/seed=1"]
+    from scenarios.report import format_table
+
+    table = format_table(changed)
+    assert "oval-lap/seed=1 [REGRESSED]: trajectory hash changed" in table
+    assert "2 of them changed trajectory only" in table
     no_hash = run_suite(dataclasses.replace(suite, check_hash=False), "reference", baseline=baseline,
                         env_overrides={"friction": 0.995})
     assert no_hash.passed
