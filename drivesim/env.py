@@ -323,8 +323,6 @@ class DriveEnv(gym.Env):
         self._s0 = track.cum_s[:-1].tolist()
         self._hd = track.headings.tolist()
         self._nseg = len(self._cx)
-        max_move = self.car_params.max_speed * self.step_dt
-        self._window = int(math.ceil(max_move / float(track.seg_len.min()))) + 2
         self._bounds = track.bounds(margin=10.0)
         self._corridor = track.half_width + 2.0
         self._lost = track.half_width + 1.0
