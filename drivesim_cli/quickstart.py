@@ -74,7 +74,7 @@ def run(args) -> int:
     best = run_dir / "best.pt"
     checkpoint = best if best.exists() else result.checkpoint
 
-    echo(f"[2/4] plotting the learning curve")
+    echo("[2/4] plotting the learning curve")
     curve = plot_learning_curve(run_dir, out / "learning_curve.png", title=f"{args.algo} on {args.env}, seed {args.seed}")
 
     echo(f"[3/4] evaluating {checkpoint.name} and the reference driver on {len(tracks)} held-out tracks")

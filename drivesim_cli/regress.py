@@ -53,12 +53,14 @@ def add_regress_parser(subparsers) -> None:
         description="Run every scenario of a suite on its seeds in parallel processes, check the success "
                     "criteria, compare the metrics and trajectory hashes with a baseline, print a table, "
                     "write JSON / JUnit XML and exit 1 on any failure or regression.")
-    p.add_argument("--suite", default="builtin", metavar="FILE|NAME",
-                   help="a suite file, a built-in suite name, or a single scenario (default: builtin)")
+    p.add_argument("--suite", default=None, metavar="FILE|NAME",
+                   help="a suite file, a built-in suite name, or a single scenario "
+                        "(default: builtin; with --checkpoint pretrained, the pretrained driver's suite)")
     who = p.add_mutually_exclusive_group()
     who.add_argument("--driver", choices=["reference", "random", "zero"], default=None,
                      help="a built-in driver (default: reference)")
-    who.add_argument("--checkpoint", metavar="PATH", help="drive with a trained checkpoint (agents.load_policy)")
+    who.add_argument("--checkpoint", metavar="PATH",
+                     help="drive with a trained checkpoint (agents.load_policy), or 'pretrained' for the shipped driver")
     p.add_argument("--baseline", metavar="FILE",
                    help="compare with this baseline (default: the suite's, when recorded with the same driver)")
     p.add_argument("--update-baseline", action="store_true",
@@ -87,9 +89,9 @@ def _checkpoint_policy(path: str, env):
 def _checkpoint_driver(path: str):
     from scenarios import Driver
 
-    p = Path(path)
-    if not p.exists():
-        raise CLIError(f"--checkpoint {path}: no such file")
+    from drivesim_cli.checkpoints import PRETRAINED, resolve_checkpoint
+
+    p = resolve_checkpoint(path)
     try:
         from agents import load_policy
     except ImportError as err:
@@ -98,7 +100,9 @@ def _checkpoint_driver(path: str):
         load_policy(str(p))  # fail early, in this process, on a bad file
     except Exception as err:  # noqa: BLE001
         raise CLIError(f"--checkpoint {path}: cannot load: {err}") from None
-    return Driver("checkpoint", functools.partial(_checkpoint_policy, str(p.resolve())))
+    # a shipped checkpoint is named as such, so that its suite's baseline matches it
+    name = path if path in PRETRAINED else "checkpoint"
+    return Driver(name, functools.partial(_checkpoint_policy, str(p.resolve())))
 
 
 def run_regress(args) -> int:
@@ -111,6 +115,8 @@ def run_regress(args) -> int:
 
     if args.workers < 1:
         raise CLIError("--workers must be at least 1")
+    if args.suite is None:
+        args.suite = "pretrained" if args.checkpoint == "pretrained" else "builtin"
     try:
         suite = scenarios.load_suite(args.suite)
     except scenarios.ScenarioError as err:
@@ -118,7 +124,7 @@ def run_regress(args) -> int:
     if args.no_hash:
         suite = dataclasses.replace(suite, check_hash=False)
     driver = _checkpoint_driver(args.checkpoint) if args.checkpoint else (args.driver or "reference")
-    dname = "checkpoint" if args.checkpoint else driver
+    dname = driver.name if args.checkpoint else driver
 
     notes = []
     baseline = None

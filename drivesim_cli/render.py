@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 from typing import Any
 
 from drivesim_cli import CLIError
@@ -26,7 +25,7 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
     who = p.add_mutually_exclusive_group()
     who.add_argument("--driver", choices=["reference", "random"], default=None,
                      help="classical reference driver or random actions (default: reference)")
-    who.add_argument("--checkpoint", default=None, metavar="PATH", help="a trained agent's checkpoint")
+    who.add_argument("--checkpoint", default=None, metavar="PATH", help="a trained agent's checkpoint, or 'pretrained' (the shipped driver)")
     p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
     p.add_argument("--out", default="episode.mp4", metavar="FILE.mp4", help="output file (default episode.mp4)")
     p.add_argument("--max-steps", type=int, default=None, metavar="N", help="stop after N steps")
@@ -70,8 +69,9 @@ def run(args) -> int:
     env_kwargs: dict[str, Any] = {}
     env_id = args.env
     if args.checkpoint is not None:
-        if not os.path.exists(args.checkpoint):
-            raise CLIError(f"--checkpoint {args.checkpoint!r}: no such file or directory")
+        from drivesim_cli.checkpoints import resolve_checkpoint
+
+        checkpoint = resolve_checkpoint(args.checkpoint)
         try:
             import agents
         except ImportError as err:
@@ -79,7 +79,7 @@ def run(args) -> int:
         if not hasattr(agents, "load_policy"):
             raise CLIError("--checkpoint: agents.load_policy is not available yet in this checkout")
         try:
-            policy = agents.load_policy(args.checkpoint)
+            policy = agents.load_policy(checkpoint)
         except Exception as err:  # CheckpointError and friends: a user-facing problem with the file
             raise CLIError(f"--checkpoint {args.checkpoint!r}: {err}") from None
         if env_id is None:
@@ -93,8 +93,11 @@ def run(args) -> int:
         env_kwargs["render_size"] = args.size
         env_kwargs["render_view"] = args.view
         if args.track is not None:
-            if "RandomTrack" in env_id:
+            if "RandomTrack" in env_id and args.env is not None:
                 raise CLIError("--track does not apply to drivesim/RandomTrack-v0 (use drivesim/Track-v0 --track random:SEED)")
+            if "RandomTrack" in env_id:  # a checkpoint trained on random tracks, shown on a given one
+                env_id = env_id.replace("RandomTrack", "Track")
+                env_kwargs.pop("track_seed_range", None)
             env_kwargs["track"] = args.track
     elif args.track is not None:
         raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
