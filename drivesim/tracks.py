@@ -7,7 +7,9 @@ A track file is TOML::
     width = 14.0                       # metres between the two walls, required, > 0
     centerline = [[0.0, 0.0], [50.0, 0.0], ...]   # closed polyline in metres, required
     smooth = true                      # optional (default true): a centripetal Catmull-Rom
-                                       # spline through the points, resampled every ~2 m
+                                       # spline through the points, resampled every ~2 m;
+                                       # false: straight segments between the points, which
+                                       # must then be dense enough to bend gently
 
     [start]                            # optional; default: the first point, facing the second
     x = 0.0
@@ -558,6 +560,8 @@ def load_track(name_or_path: "str | os.PathLike[str] | Track") -> Track:
         raise TrackError(f"{spec}: track: unknown built-in track (built-in: {', '.join(list_tracks())}; "
                          "or give a path to a .toml file, or random:SEED)")
     if not path.exists():
+        if not path.is_absolute() and (TRACK_DIR / path).exists():  # "oval.toml": the built-in file
+            return _load_file_cached(str(TRACK_DIR / path))
         raise TrackError(f"{spec}: track: no such file")
     return _load_file_cached(str(path.resolve()), path.stat().st_mtime_ns)
 
