@@ -154,3 +154,20 @@ def test_generator_always_gives_valid_tracks():
         Track.from_points("check", t.width, t.control_points, min_radius=10.0)
         assert 1 / np.abs(t.curvature).max() >= max(10.0, t.width / 2)
         assert 300 < t.length < 2500
+
+
+def test_wall_simplification_stays_within_tolerance():
+    from drivesim.tracks import simplify_closed
+
+    for name in list_tracks():
+        left, _ = load_track(name).edges()
+        simple = simplify_closed(left, 0.02)
+        assert 10 < len(simple) < len(left)
+        a = simple
+        b = np.roll(simple, -1, axis=0)
+        d = b - a
+        # distance of every original vertex to the nearest simplified segment
+        p = left[:, None, :] - a[None, :, :]
+        t = np.clip((p * d[None]).sum(-1) / (d * d).sum(-1)[None], 0, 1)
+        dist = np.linalg.norm(p - t[..., None] * d[None], axis=-1).min(axis=1)
+        assert dist.max() <= 0.0201
