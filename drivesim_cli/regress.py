@@ -66,7 +66,8 @@ def add_regress_parser(subparsers) -> None:
     p.add_argument("--update-baseline", action="store_true",
                    help="write the measured runs as the new baseline (atomically) instead of comparing")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML here")
-    p.add_argument("--json", metavar="FILE", help="write the full result as JSON here")
+    p.add_argument("--json", metavar="FILE",
+                   help="write the full result as JSON here (default: runs/regress/SUITE.DRIVER.json)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
                    help="parallel processes (default: %(default)s)")
     p.add_argument("--no-hash", action="store_true", help="do not compare trajectory hashes")
@@ -166,12 +167,13 @@ def run_regress(args) -> int:
         write_baseline(baseline_path, result)
         result.notes.append(f"wrote baseline {baseline_path} ({len(result.runs)} runs, driver {dname!r})")
 
-    print(format_table(result))
+    json_path = args.json or str(Path("runs") / "regress" / f"{suite.name}.{dname}.json")
     try:
-        if args.json:
-            write_json(args.json, result)
+        write_json(json_path, result)
         if args.junit:
             write_junit(args.junit, result)
     except OSError as err:
         raise CLIError(f"cannot write the report: {err}") from None
+    print(format_table(result))
+    print(f"wrote {json_path}" + (f" and {args.junit}" if args.junit else ""))
     return 1 if result.failures else 0

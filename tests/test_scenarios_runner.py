@@ -50,6 +50,14 @@ RACETRACK = """
 """
 
 
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the CLI writes its default JSON report under ./runs/
+
+
 @pytest.fixture
 def suite_file(tmp_path):
     for name, text in (("oval-lap", OVAL), ("gen-lap", GENERATED), ("race", RACETRACK)):
@@ -89,6 +97,8 @@ def test_worse_policy_fails_with_the_failing_scenarios_named(suite_file, tmp_pat
     rc = main(["regress", "--suite", str(suite_file), "--driver", "random", "--workers", "1", "--junit", str(x), "-q"])
     out = capsys.readouterr().out
     assert rc == 1
+    report = json.loads((tmp_path / "runs" / "regress" / "mini.random.json").read_text())
+    assert report["passed"] is False and {f["run"] for f in report["failures"]} == set(KEYS)
     failed_section = out.split("FAILED:")[1]
     for key in KEYS:
         assert key in failed_section
@@ -226,7 +236,7 @@ def test_pytest_helper_is_one_line_in_a_users_test_run(tmp_path):
         test_good = scenarios.pytest_suite({str(tmp_path / 's.toml')!r}, driver="reference", scenarios=["oval-lap"])
         test_bad = scenarios.pytest_suite({str(tmp_path / 's.toml')!r}, driver="zero")
     """))
-    env = {**os.environ, "PYTHONPATH": os.getcwd()}
+    env = {**os.environ, "PYTHONPATH": ROOT}
     out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "no:xdist",
                           str(tmp_path / "test_user.py")], capture_output=True, text=True, cwd=tmp_path, env=env,
                          timeout=300)
@@ -246,7 +256,7 @@ def test_shipped_suite_reference_passes_and_random_fails():
         assert any(sc.env_kwargs.get("track") == track for sc in suite.scenarios), track
     assert {"slalom", "hairpin-at-speed", "low-grip", "noisy-sensors", "narrow"} <= names
     assert {"highway", "merge", "roundabout", "intersection", "racetrack"} <= names
-    ref = run_suite(suite, "reference", workers=2)
+    ref = run_suite(suite, "reference", workers=1)
     assert ref.passed, [(r.key, r.reasons()) for r in ref.failures]
     meant = [r for r in ref.runs if "reference" not in suite_by_name(suite)[r.scenario].xfail]
     assert meant and all(r.verdict == "PASS" for r in meant)
