@@ -50,6 +50,8 @@ class Renderer:
         a_left = _area(left)
         a_right = _area(right)
         self._outer, self._inner = (left, right) if abs(a_left) > abs(a_right) else (right, left)
+        left2, right2 = track.edges(track.half_width + 0.6)  # the walls' far faces (0.6 m drawn)
+        self._outer2, self._inner2 = (left2, right2) if abs(a_left) > abs(a_right) else (right2, left2)
         self._obstacles = [ob.corners() for ob in track.obstacles]
         sx, sy, sh = track.start_pose
         n = (-math.sin(sh), math.cos(sh))
@@ -94,7 +96,7 @@ class Renderer:
             if len(runs) > 1 and runs[0][0] == 0 and runs[-1][-1] == n - 1:
                 runs = [np.concatenate([runs[-1], runs[0]])] + runs[1:-1]
             wall_w = max(1, int(round(scale * 0.6)))
-            strips, walls = [], []
+            strips, walls, closed_walls = [], [], []
             for r in runs:
                 closed = len(r) == n
                 ext = r if closed else np.concatenate([[r[0] - 1], r, [r[-1] + 1]]) % n
@@ -103,14 +105,18 @@ class Renderer:
                 if closed:
                     cv2.fillPoly(img, [o], ASPHALT, cv2.LINE_AA, _SHIFT)
                     cv2.fillPoly(img, [i], GRASS, cv2.LINE_AA, _SHIFT)
+                    closed_walls += [o, i]
                 else:
                     strips.append(np.concatenate([o, i[::-1]]))
-                walls.append((o, closed))
-                walls.append((i, closed))
+                    # walls as thin filled strips: much cheaper than thick anti-aliased lines
+                    walls.append(np.concatenate([o, _px(self._outer2[ext], m)[::-1]]))
+                    walls.append(np.concatenate([i, _px(self._inner2[ext], m)[::-1]]))
             if strips:
                 cv2.fillPoly(img, strips, ASPHALT, cv2.LINE_AA, _SHIFT)
-            for pts, closed in walls:
-                cv2.polylines(img, [pts], closed, WALL, wall_w, cv2.LINE_AA, _SHIFT)
+            for wall in walls:
+                cv2.fillPoly(img, [wall], WALL, cv2.LINE_AA, _SHIFT)
+            if closed_walls:
+                cv2.polylines(img, closed_walls, True, WALL, wall_w, cv2.LINE_AA, _SHIFT)
         cv2.line(img, *[tuple(p) for p in _px(self._start_line, m)], START, max(1, int(round(scale * 0.6))),
                  cv2.LINE_AA, _SHIFT)
         for corners in self._obstacles:
