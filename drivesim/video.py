@@ -7,7 +7,9 @@ fallback (with a warning: mp4v files do not play in browsers).
 
 from __future__ import annotations
 
+import functools
 import os
+import subprocess
 import time
 import warnings
 from typing import Any, Callable
@@ -15,6 +17,21 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["VideoWriter", "record_episode"]
+
+
+@functools.lru_cache(maxsize=8)
+def encoder_works(codec: str = "libx264") -> bool:
+    """Whether imageio-ffmpeg's bundled ffmpeg can encode with ``codec`` (a tiny test encode,
+    run once per process and codec)."""
+    try:
+        import imageio_ffmpeg
+
+        exe = imageio_ffmpeg.get_ffmpeg_exe()
+        cmd = [exe, "-hide_banner", "-loglevel", "error", "-f", "lavfi", "-i", "color=c=black:s=32x32:d=0.1",
+               "-c:v", codec, "-pix_fmt", "yuv420p", "-f", "null", "-"]
+        return subprocess.run(cmd, stdin=subprocess.DEVNULL, capture_output=True, timeout=60).returncode == 0
+    except Exception:
+        return False
 
 
 class VideoWriter:
@@ -47,6 +64,8 @@ class VideoWriter:
         try:
             import imageio_ffmpeg
 
+            if not encoder_works(self.codec_wanted):
+                raise RuntimeError(f"the bundled ffmpeg has no working {self.codec_wanted!r} encoder")
             gen = imageio_ffmpeg.write_frames(
                 self.path, (w, h), fps=self.fps, codec=self.codec_wanted, pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
                 quality=None, macro_block_size=2, ffmpeg_log_level="error",
@@ -86,12 +105,15 @@ class VideoWriter:
         self.frames += 1
 
     def close(self) -> None:
+        opened = self._gen is not None or self._cv is not None
         if self._gen is not None:
             self._gen.close()
             self._gen = None
         if self._cv is not None:
             self._cv.release()
             self._cv = None
+        if opened and self.frames and (not os.path.exists(self.path) or os.path.getsize(self.path) == 0):
+            raise RuntimeError(f"drivesim.video: the encoder wrote nothing to {self.path}")
 
     def __enter__(self) -> "VideoWriter":
         return self

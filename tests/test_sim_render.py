@@ -98,3 +98,18 @@ def test_cli_render_errors_are_clean(tmp_path, capsys, args, message):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("drivesim render: error:") and message in err
+
+
+def test_video_falls_back_to_mp4v_with_a_warning(tmp_path):
+    with pytest.warns(RuntimeWarning, match="falling back to OpenCV mp4v"):
+        with VideoWriter(tmp_path / "fb.mp4", fps=10, codec="no-such-encoder") as w:
+            for k in range(4):
+                w.write(np.full((32, 48, 3), 60 * k, np.uint8))
+    assert w.codec == "mp4v"
+    import cv2
+
+    cap = cv2.VideoCapture(str(tmp_path / "fb.mp4"))
+    n = 0
+    while cap.read()[0]:
+        n += 1
+    assert n == 4
