@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from . import tracks
+from . import tracks, video
 from .driver import ReferenceDriver
 from .env import DriveEnv, EnvConfig, RandomTrackEnv
 from .tracks import Track, TrackError, generate_track, list_tracks, load_track
@@ -28,6 +28,7 @@ __all__ = [
     "Track",
     "TrackError",
     "tracks",
+    "video",
     "load_track",
     "list_tracks",
     "generate_track",
