@@ -132,6 +132,9 @@ class ReferenceDriver:
             d = (px[i] - x) ** 2 + (py[i] - y) ** 2
             if d < best:
                 best, bi = d, i
+        if best > 100.0:  # more than 10 m off: the env was reset without driver.reset()
+            d = np.hypot(self._path[:, 0] - x, self._path[:, 1] - y)
+            return int(np.argmin(d))
         return bi
 
     # -- acting ------------------------------------------------------------------------

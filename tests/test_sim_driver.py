@@ -61,3 +61,16 @@ def test_reference_driver_follows_a_new_track_after_reset():
             obs, _, term, _, info = env.step(driver(obs))
             assert not term
         assert info["progress"] > 100.0
+
+
+def test_reference_driver_recovers_when_reset_is_forgotten():
+    env = gym.make("drivesim/Track-v0", track="hairpins")
+    driver = drivesim.ReferenceDriver(env)
+    obs, _ = env.reset(seed=0)
+    for _ in range(600):
+        obs, *_ = env.step(driver(obs))
+    obs, _ = env.reset(seed=1)  # and no driver.reset()
+    for _ in range(400):
+        obs, _, term, _, info = env.step(driver(obs))
+        assert not term
+    assert info["progress"] > 150.0
