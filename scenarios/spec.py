@@ -130,6 +130,7 @@ DRIVESIM_KWARGS: dict[str, str] = {
     "progress_reward": "number",
     "time_penalty": "number",
     "start_noise": "nonneg",
+    "action_delay": "int",
 }
 
 
