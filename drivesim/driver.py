@@ -43,6 +43,7 @@ class ReferenceDriver:
         self.lookahead = lookahead
         self._track: Track | None = None
         self._obstacles: list | None = None
+        self._friction: float | None = None
         self._idx = None
 
     @property
@@ -110,7 +111,8 @@ class ReferenceDriver:
         # curvature-limited speeds, smoothed, then a backward braking pass (twice round)
         k = np.abs(_vertex_curvature(path))
         k = np.maximum.reduce([np.roll(k, j) for j in range(-3, 4)])
-        mu = car.mu * sim.config.friction
+        self._friction = sim.car.friction
+        mu = car.mu * self._friction
         a_lat = self.lat_accel * mu * G
         a_brk = self.brake_accel * mu * G
         v = np.minimum(np.sqrt(a_lat / np.maximum(k, 1e-6)), self.max_speed)
@@ -140,7 +142,7 @@ class ReferenceDriver:
     # -- acting ------------------------------------------------------------------------
     def __call__(self, obs=None) -> np.ndarray:
         sim = self._sim
-        if sim.track is not self._track or list(sim.obstacles) != self._obstacles:
+        if sim.track is not self._track or sim.car.friction != self._friction or list(sim.obstacles) != self._obstacles:
             self._plan()
             self._idx = None
         car = sim.car

@@ -39,8 +39,10 @@ class EnvConfig:
     ``length, width, angle``)."""
     start: Any = None
     """Start pose override: ``(x, y, heading_degrees)`` or ``{"x":, "y":, "heading":}``."""
-    friction: float = 1.0
-    """Tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice)."""
+    friction: Any = 1.0
+    """Tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or ``(low, high)``: a new
+    value drawn uniformly from ``self.np_random`` at every reset (domain randomisation); the
+    value in use is ``info["friction"]``."""
     sensor_noise: float = 0.0
     """Standard deviation of the Gaussian noise added to each ray distance, metres."""
     sensor_dropout: float = 0.0
@@ -112,7 +114,15 @@ class EnvConfig:
                 raise bad(key, f"must be >= {lo}")
             setattr(self, key, int(v))
 
-        number("friction", 0.0, lo_open=True)
+        fr = self.friction
+        if isinstance(fr, (tuple, list)):
+            ok = (len(fr) == 2 and all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+                                       and math.isfinite(v) for v in fr) and 0 < fr[0] <= fr[1])
+            if not ok:
+                raise bad("friction", "must be a number > 0 or (low, high) with 0 < low <= high")
+            self.friction = (float(fr[0]), float(fr[1]))
+        else:
+            number("friction", 0.0, lo_open=True)
         number("sensor_noise", 0.0)
         number("sensor_dropout", 0.0, 1.0)
         integer("num_rays", 1)
@@ -198,7 +208,8 @@ class DriveEnv(gym.Env):
     ``laps`` (int), ``lap_progress`` (0..1), ``lap_time`` (s, current lap), ``lap_times``
     (list of s), ``collisions`` (int, cumulative), ``speed`` (m/s, signed), ``clearance`` (m,
     approximate distance from the car's outline to the nearest wall/obstacle), ``progress``
-    (m along the centreline, signed, cumulative), ``time`` (simulated s), ``track`` (name).
+    (m along the centreline, signed, cumulative), ``time`` (simulated s), ``track`` (name),
+    ``friction`` (the grip multiplier in use).
 
     A lap counts when the cumulative progress passes another full track length, so driving
     back and forth over the start line never counts a lap.
@@ -210,7 +221,7 @@ class DriveEnv(gym.Env):
     | `track`                  | "oval"   | built-in name, `.toml` path, `Track`, or "random:SEED"         |
     | `obstacles`              | None     | extra boxes (track-file format: x, y or s, offset; length, width, angle) |
     | `start`                  | None     | start pose `(x, y, heading_deg)` or `{x, y, heading}`          |
-    | `friction`               | 1.0      | tyre grip multiplier                                           |
+    | `friction`               | 1.0      | tyre grip multiplier, or (low, high) drawn at each reset       |
     | `sensor_noise`           | 0.0      | ray noise std, metres                                          |
     | `sensor_dropout`         | 0.0      | probability a ray reads max range                              |
     | `num_rays`, `fov`, `ray_range` | 16, 240.0, 50.0 | rays, field of view (degrees), range (metres)       |
@@ -312,7 +323,8 @@ class DriveEnv(gym.Env):
         space.on_collision(COLL_CAR, COLL_STATIC, begin=self._on_begin, separate=self._on_separate)
         self._touching = 0
         self.space = space
-        self.car = Car(space, self.car_params, friction=cfg.friction, group=1)
+        fr = cfg.friction
+        self.car = Car(space, self.car_params, friction=fr if not isinstance(fr, tuple) else fr[1], group=1)
         self.sensor = RaySensor(ray_space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1, nearest_space=space)
         # centreline as plain lists for the per-step projection
         self._cx = track.centerline[:, 0].tolist()
@@ -357,6 +369,9 @@ class DriveEnv(gym.Env):
             off = float(self.np_random.uniform(-0.5, 0.5)) * k
             x, y = x + off * nx, y + off * ny
             h += math.radians(float(self.np_random.uniform(-3.0, 3.0)) * k)
+        fr = self.config.friction
+        if isinstance(fr, tuple):
+            self.car.set_friction(float(self.np_random.uniform(fr[0], fr[1])))
         self.car.reset(x, y, h)
         self._contacts = 0
         self._touching = 0
@@ -561,6 +576,7 @@ class DriveEnv(gym.Env):
             "progress": self._progress,
             "time": round(self._time, 6),
             "track": self.track.name,
+            "friction": self.car.friction,
         }
 
     # -- rendering ---------------------------------------------------------------------

@@ -354,3 +354,22 @@ def test_action_delay():
     ref.reset(seed=0)
     ref.step([0.0, 1.0])
     assert ref.car.speed == pytest.approx(info["speed"])
+
+
+def test_friction_range_is_drawn_at_each_reset():
+    env = gym.make("drivesim/Track-v0", friction=(0.4, 1.0))
+    seen = []
+    for k in range(5):
+        _, info = env.reset(seed=k)
+        seen.append(info["friction"])
+        assert 0.4 <= info["friction"] <= 1.0 and env.unwrapped.car.friction == info["friction"]
+    assert len(set(seen)) == 5
+    assert env.reset(seed=3)[1]["friction"] == seen[3]
+    driver = drivesim.ReferenceDriver(env)
+    obs, info = env.reset(seed=0)
+    while info["laps"] < 1:
+        obs, _, term, _, info = env.step(driver(obs))
+        assert not term
+    with pytest.raises(ValueError, match="friction="):
+        gym.make("drivesim/Track-v0", friction=(1.0, 0.5))
+    assert gym.make("drivesim/Track-v0", friction=0.5).reset(seed=0)[1]["friction"] == 0.5
