@@ -165,3 +165,42 @@ def test_track_path_is_relative_to_the_scenario_file(tmp_path):
     obs, info = env.reset(seed=0)
     assert info["track"] == "oval"
     env.close()
+
+
+def test_every_drivesim_scenario_is_a_gymnasium_id_with_its_settings():
+    import gymnasium as gym
+
+    for sc in scenarios.list_scenarios("drivesim"):
+        gym_id, kwargs = scenarios.resolve_env(sc.name)
+        assert gym_id == "drivesim:drivesim/Track-v0"
+        env = gym.make(f"scenarios:scenario/{sc.name}-v0")
+        try:
+            cfg = env.unwrapped.config
+            for key, value in kwargs.items():
+                if key not in ("track", "obstacles", "start"):
+                    assert getattr(cfg, key) == value, (sc.name, key)
+            if "obstacles" in kwargs:
+                assert len(env.unwrapped.obstacles) >= len(kwargs["obstacles"])
+            obs, info = env.reset(seed=0)
+            assert env.observation_space.contains(obs)
+        finally:
+            env.close()
+    slalom = gym.make("scenarios:scenario/slalom-v0", friction=0.7)  # keyword arguments still override
+    assert slalom.unwrapped.config.friction == 0.7
+    slalom.close()
+
+
+def test_suite_level_seeds_tolerances_and_stop_after_laps(tmp_path):
+    write(tmp_path, "a.toml", GOOD)
+    write(tmp_path, "b.toml", 'description = "x"\nstop_after_laps = 2\n[env]\ntrack = "oval"\n[criteria]\nmin_laps = 1\n')
+    s = write(tmp_path, "s.toml", 'scenarios = ["a.toml", "b.toml", "lap-oval"]\nseeds = [7]\n'
+                                   '[tolerances]\nlap_time = {rel = 0.5}\nprogress = 3.0\n')
+    suite = scenarios.load_suite(s)
+    assert [sc.seeds for sc in suite.scenarios] == [(7,), (7,), (7,)]
+    assert suite.tolerance(suite.scenarios[0], "lap_time") == {"abs": 0.25, "rel": 0.5}
+    assert suite.tolerance(suite.scenarios[0], "progress")["abs"] == 3.0
+    assert suite.scenarios[1].stop_after_laps == 2
+    assert scenarios.get_scenario("lap-oval").stop_after_laps == 1  # defaults to criteria.min_laps
+    bad = write(tmp_path, "bad.toml", 'scenarios = ["a.toml"]\n[tolerances]\nlaptime = 1.0\n')
+    with pytest.raises(ScenarioError, match="tolerances.laptime.*did you mean 'lap_time'"):
+        scenarios.load_suite(bad)
