@@ -63,6 +63,9 @@ class EnvConfig:
     """End the episode when the car touches a wall or obstacle."""
     collision_penalty: float = 10.0
     """Reward subtracted for each new contact with a wall or obstacle."""
+    contact_penalty: float = 0.0
+    """Reward subtracted at every step that ends with the car touching a wall or obstacle (with
+    ``terminate_on_collision=False``: makes riding along a wall cost more than one contact)."""
     progress_reward: float = 100.0
     """Reward for driving one full track length forward (scaled per metre of progress)."""
     time_penalty: float = 0.0
@@ -138,6 +141,7 @@ class EnvConfig:
         if not isinstance(self.terminate_on_collision, (bool, np.bool_)):
             raise bad("terminate_on_collision", "must be True or False")
         number("collision_penalty")
+        number("contact_penalty")
         number("progress_reward")
         number("time_penalty")
         number("start_noise", 0.0)
@@ -195,7 +199,8 @@ class DriveEnv(gym.Env):
     ``progress_reward * (metres of progress along the centreline) / track length`` per step
     (a full lap forward earns ``progress_reward``, default 100; driving backwards earns the
     negative; spinning in place earns about 0), minus ``collision_penalty`` for each new
-    contact with a wall or obstacle, minus ``time_penalty`` per step.
+    contact with a wall or obstacle, minus ``contact_penalty`` for each step that ends touching
+    one, minus ``time_penalty`` per step.
 
     ## Episode end
 
@@ -229,6 +234,7 @@ class DriveEnv(gym.Env):
     | `physics_hz`, `policy_hz`| 60, 20   | physics and action rates (a whole multiple); render_fps = policy_hz |
     | `terminate_on_collision` | True     | end the episode at a contact                                   |
     | `collision_penalty`      | 10.0     | per new contact                                                |
+    | `contact_penalty`        | 0.0      | per step spent touching a wall or obstacle                     |
     | `progress_reward`        | 100.0    | for one lap of progress                                        |
     | `time_penalty`           | 0.0      | per step                                                       |
     | `action_delay`           | 0        | actuator delay, policy steps                                   |
@@ -452,6 +458,8 @@ class DriveEnv(gym.Env):
             x, y, ang, speed = car.read_state()
         self._collisions += hits
         reward = self._reward_per_m * delta - cfg.collision_penalty * hits - cfg.time_penalty
+        if self._touching and cfg.contact_penalty:
+            reward -= cfg.contact_penalty
         terminated = bool(out or (hits > 0 and cfg.terminate_on_collision))
         truncated = (not terminated) and self._steps >= cfg.max_steps
         if terminated or truncated:

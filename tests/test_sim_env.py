@@ -373,3 +373,18 @@ def test_friction_range_is_drawn_at_each_reset():
     with pytest.raises(ValueError, match="friction="):
         gym.make("drivesim/Track-v0", friction=(1.0, 0.5))
     assert gym.make("drivesim/Track-v0", friction=0.5).reset(seed=0)[1]["friction"] == 0.5
+
+
+def test_contact_penalty_charges_every_step_along_a_wall():
+    def run(contact_penalty):
+        env = DriveEnv(track="oval", start_noise=0.0, terminate_on_collision=False, collision_penalty=0.0,
+                       contact_penalty=contact_penalty, progress_reward=0.0)
+        env.reset(seed=0)
+        rewards = [env.step([0.4, 0.6])[1] for _ in range(150)]  # into the inner wall, then scraping
+        return rewards, env
+
+    rewards, env = run(1.0)
+    touching_steps = sum(r == -1.0 for r in rewards)
+    assert touching_steps > 3 and sum(r for r in rewards) == -touching_steps
+    assert touching_steps > env._collisions  # more than one charge per contact
+    assert all(r == 0.0 for r in run(0.0)[0])
