@@ -13,7 +13,7 @@ A scenario file (``scenarios/builtin/*.toml`` for the built-in ones)::
     [env]                                # everything but `id` is a keyword argument of the env
     id = "drivesim/Track-v0"             # a Gymnasium id (default drivesim/Track-v0)
     track = "oval"                       # built-in name, a .toml path (relative to this file) or "random:SEED"
-    friction = 1.0
+    friction = 1.0                       # or [low, high]: a grip drawn at each reset
     sensor_noise = 0.0
     sensor_dropout = 0.0
     max_steps = 3000
@@ -112,7 +112,7 @@ DRIVESIM_KWARGS: dict[str, str] = {
     "track": "track",
     "obstacles": "list",
     "start": "any",
-    "friction": "positive",
+    "friction": "friction",
     "sensor_noise": "nonneg",
     "sensor_dropout": "probability",
     "num_rays": "posint",
@@ -238,6 +238,15 @@ def _check_kind(src, fname: str, value: Any, kind: str) -> Any:
         if not _is_number(value) or not 0 < value <= 360:
             raise bad("an angle in degrees, 0 < fov <= 360")
         value = float(value)
+    elif kind == "friction":
+        if isinstance(value, list):
+            if not (len(value) == 2 and all(_is_number(v) for v in value) and 0 < value[0] <= value[1]):
+                raise bad("a positive number, or [low, high] with 0 < low <= high (drawn at each reset)")
+            value = [float(v) for v in value]
+        elif not _is_number(value) or value <= 0:
+            raise bad("a positive number, or [low, high] with 0 < low <= high (drawn at each reset)")
+        else:
+            value = float(value)
     elif kind == "bool":
         if not isinstance(value, bool):
             raise bad("true or false")

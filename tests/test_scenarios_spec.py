@@ -69,6 +69,7 @@ def test_good_file_loads(tmp_path):
         ('description = "x"\n', "env", "missing"),
         ('description = "x"\n[env]\nid = "scenario/nowhere-v0"\n', "env.id", "unknown highway-env scenario"),
         ('description = "x"\n[env]\ntrack = "oval"\nfriction = -0.5\n', "env.friction", "positive number"),
+        ('description = "x"\n[env]\ntrack = "oval"\nfriction = [0.8, 0.4]\n', "env.friction", "low <= high"),
         ('description = "x"\n[env]\ntrack = "oval"\nsensor_dropout = 1.5\n', "env.sensor_dropout", "probability"),
         ('description = "x"\n[env]\ntrack = "oval"\nfrixion = 0.5\n', "env.frixion", "did you mean 'friction'"),
         ('description = "x"\n[env]\ntrack = "no/such/track.toml"\n', "env.track", "not found"),
@@ -178,7 +179,8 @@ def test_every_drivesim_scenario_is_a_gymnasium_id_with_its_settings():
             cfg = env.unwrapped.config
             for key, value in kwargs.items():
                 if key not in ("track", "obstacles", "start"):
-                    assert getattr(cfg, key) == value, (sc.name, key)
+                    got = getattr(cfg, key)
+                    assert (list(got) if isinstance(got, tuple) else got) == value, (sc.name, key)
             if "obstacles" in kwargs:
                 assert len(env.unwrapped.obstacles) >= len(kwargs["obstacles"])
             obs, info = env.reset(seed=0)
