@@ -44,7 +44,18 @@ def list_scenarios(family: str | None = None) -> list[Scenario]:
     return [s for s in out if family is None or s.family == family]
 
 
+def normalise_name(name: str) -> str:
+    """``scenario:NAME``, ``scenario/NAME-v0`` and ``scenarios:scenario/NAME-v0`` all mean ``NAME``."""
+    for prefix in ("scenarios:", "scenario:"):
+        if name.startswith(prefix):
+            name = name[len(prefix):]
+    if name.startswith("scenario/") and name.endswith("-v0"):
+        name = name[len("scenario/"):-len("-v0")]
+    return name
+
+
 def _looks_like_path(entry: str) -> bool:
+    entry = normalise_name(entry)
     return entry.endswith(".toml") or "/" in entry or "\\" in entry
 
 
@@ -55,7 +66,7 @@ def get_scenario(name_or_path: str, base: Path | None = None) -> Scenario:
         if not p.is_absolute() and base is not None:
             p = base.parent / p
         return load_scenario(p)
-    name = str(name_or_path)
+    name = normalise_name(str(name_or_path))
     names = builtin_names()
     if name not in names:
         close = difflib.get_close_matches(name, names, n=3)
@@ -103,6 +114,8 @@ def _resolve_entry(entry: str, suite_path: Path, field_name: str) -> Scenario:
 def load_suite(name_or_path: str | Path) -> Suite:
     """A suite by built-in name or path; a single scenario's name (or file) is a suite of one."""
     entry = str(name_or_path)
+    if not _looks_like_path(entry):
+        entry = normalise_name(entry)
     if _looks_like_path(entry):
         p = Path(entry)
         if not p.exists():

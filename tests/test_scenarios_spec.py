@@ -206,3 +206,10 @@ def test_suite_level_seeds_tolerances_and_stop_after_laps(tmp_path):
     bad = write(tmp_path, "bad.toml", 'scenarios = ["a.toml"]\n[tolerances]\nlaptime = 1.0\n')
     with pytest.raises(ScenarioError, match="tolerances.laptime.*did you mean 'lap_time'"):
         scenarios.load_suite(bad)
+
+
+def test_one_name_in_every_form():
+    for form in ("racetrack", "scenario:racetrack", "scenario/racetrack-v0", "scenarios:scenario/racetrack-v0"):
+        assert scenarios.get_scenario(form).name == "racetrack"
+        assert scenarios.resolve_env(form) == ("scenarios:scenario/racetrack-v0", {})
+        assert scenarios.load_suite(form).scenarios[0].name == "racetrack"
