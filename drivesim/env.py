@@ -18,7 +18,59 @@ from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC, Car, CarParams
 from .sensors import RaySensor
 from .tracks import Track, check_start, generate_track, load_track, parse_obstacles, parse_start, simplify_closed
 
+try:  # pymunk's cffi binding, for building thousands of static shapes quickly
+    from pymunk._chipmunk_cffi import ffi as _ffi, lib as _lib
+
+    _RAW = all(hasattr(_lib, f) for f in ("cpShapeSetFriction", "cpShapeSetElasticity", "cpShapeSetCollisionType",
+                                          "cpShapeSetFilter", "cpSegmentShapeNew", "cpPolyShapeNewRaw",
+                                          "cpSpaceAddShape", "cpSpaceRemoveShape", "cpShapeFree", "cpShapeGetSpace"))
+except Exception:  # pragma: no cover
+    _RAW = False
+
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
+
+
+class _QuerySpace:
+    """A pymunk space holding static copies of the walls and obstacles, for ray queries only
+    (nothing is ever stepped in it). With pymunk's cffi binding the shapes are plain Chipmunk
+    shapes (no Python objects: a tenth of the cost to build), freed with this object."""
+
+    def __init__(self, segments, radius, polys, cell, count):
+        self.space = space = pymunk.Space()
+        space.use_spatial_hash(cell, count)
+        self._raw = []
+        if _RAW:
+            cs = space._space
+            body = space.static_body._body
+            cw = _ffi.new("cpShapeFilter *", (0, CAT_WALL, 0xFFFFFFFF))[0]
+            co = _ffi.new("cpShapeFilter *", (0, CAT_OBSTACLE, 0xFFFFFFFF))[0]
+            for a, b in segments:
+                sh = _lib.cpSegmentShapeNew(body, a, b, radius)
+                _lib.cpShapeSetFilter(sh, cw)
+                _lib.cpSpaceAddShape(cs, sh)
+                self._raw.append(sh)
+            for corners in polys:
+                sh = _lib.cpPolyShapeNewRaw(body, len(corners), corners, 0.0)
+                _lib.cpShapeSetFilter(sh, co)
+                _lib.cpSpaceAddShape(cs, sh)
+                self._raw.append(sh)
+        else:  # pragma: no cover
+            rb = space.static_body
+            shapes = [pymunk.Segment(rb, a, b, radius) for a, b in segments] + [pymunk.Poly(rb, c) for c in polys]
+            for k, sh in enumerate(shapes):
+                sh.filter = pymunk.ShapeFilter(categories=CAT_WALL if k < len(segments) else CAT_OBSTACLE)
+            space.add(*shapes)
+            self._shapes = shapes
+
+    def __del__(self):
+        try:
+            for sh in self._raw:
+                if _lib.cpShapeGetSpace(sh) != _ffi.NULL:
+                    _lib.cpSpaceRemoveShape(_lib.cpShapeGetSpace(sh), sh)
+                _lib.cpShapeFree(sh)
+            self._raw = []
+        except Exception:  # pragma: no cover (interpreter shutdown)
+            pass
 
 #: wall segments are this thick (their inner surface lies exactly on the track edge), metres
 WALL_RADIUS = 0.5
@@ -291,47 +343,45 @@ class DriveEnv(gym.Env):
         static = space.static_body
         left, right = track.edges(track.half_width + WALL_RADIUS)
         left, right = simplify_closed(left, 0.02), simplify_closed(right, 0.02)
-        shapes = []
         wall_filter = pymunk.ShapeFilter(categories=CAT_WALL)
+        ob_filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE)
+        segments = []  # (a, b, radius, filter)
         for edge in (left, right):
             nxt = np.roll(edge, -1, axis=0)
             for a, b in zip(edge.tolist(), nxt.tolist()):
-                seg = pymunk.Segment(static, a, b, WALL_RADIUS)
-                seg.friction = 0.5
-                seg.elasticity = 0.2
-                seg.collision_type = COLL_STATIC
-                seg.filter = wall_filter
-                shapes.append(seg)
-        ob_filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE)
-        for ob in self.obstacles:
-            poly = pymunk.Poly(static, [tuple(p) for p in ob.corners().tolist()])
-            poly.friction = 0.5
-            poly.elasticity = 0.2
-            poly.collision_type = COLL_STATIC
-            poly.filter = ob_filter
-            shapes.append(poly)
+                segments.append((tuple(a), tuple(b)))
+        polys = [[tuple(p) for p in ob.corners().tolist()] for ob in self.obstacles]
+        shapes = []
+        for a, b in segments:
+            shapes.append(pymunk.Segment(static, a, b, WALL_RADIUS))
+        for corners in polys:
+            shapes.append(pymunk.Poly(static, corners))
+        n_seg = len(segments)
+        if _RAW:  # the same settings as the properties below, without their Python overhead
+            cw = _ffi.new("cpShapeFilter *", (0, CAT_WALL, 0xFFFFFFFF))[0]
+            co = _ffi.new("cpShapeFilter *", (0, CAT_OBSTACLE, 0xFFFFFFFF))[0]
+            for k, sh in enumerate(shapes):
+                cs = sh._shape
+                _lib.cpShapeSetFriction(cs, 0.5)
+                _lib.cpShapeSetElasticity(cs, 0.2)
+                _lib.cpShapeSetCollisionType(cs, COLL_STATIC)
+                _lib.cpShapeSetFilter(cs, cw if k < n_seg else co)
+        else:  # pragma: no cover
+            for k, sh in enumerate(shapes):
+                sh.friction = 0.5
+                sh.elasticity = 0.2
+                sh.collision_type = COLL_STATIC
+                sh.filter = wall_filter if k < n_seg else ob_filter
         space.add(*shapes)
         # rays are cast in a query-only copy of the static world, indexed by a spatial hash
         # (see drivesim.sensors); the physics space keeps its bounding-box tree (cheap steps)
-        ray_space = pymunk.Space()
-        ray_space.use_spatial_hash(4.0, max(1000, 4 * len(shapes)))
-        rs = ray_space.static_body
-        copies = []
-        for sh in shapes:
-            if isinstance(sh, pymunk.Segment):
-                c = pymunk.Segment(rs, sh.a, sh.b, sh.radius)
-            else:
-                c = pymunk.Poly(rs, sh.get_vertices())
-            c.filter = sh.filter
-            copies.append(c)
-        ray_space.add(*copies)
-        self.ray_space = ray_space
+        self.ray_space = ray_space = _QuerySpace(segments, WALL_RADIUS, polys, 4.0, max(1000, 4 * len(shapes)))
         space.on_collision(COLL_CAR, COLL_STATIC, begin=self._on_begin, separate=self._on_separate)
         self._touching = 0
         self.space = space
         fr = cfg.friction
         self.car = Car(space, self.car_params, friction=fr if not isinstance(fr, tuple) else fr[1], group=1)
-        self.sensor = RaySensor(ray_space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1, nearest_space=space)
+        self.sensor = RaySensor(ray_space.space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1, nearest_space=space)
         # centreline as plain lists for the per-step projection
         self._cx = track.centerline[:, 0].tolist()
         self._cy = track.centerline[:, 1].tolist()
