@@ -506,26 +506,42 @@ def _densify(pts: np.ndarray, spacing: float) -> np.ndarray:
 
 def _catmull_rom_closed(pts: np.ndarray, spacing: float) -> np.ndarray:
     """Centripetal Catmull-Rom spline through the closed polygon ``pts``, sampled about every
-    ``spacing`` metres (the control points themselves are kept)."""
+    ``spacing`` metres (the control points themselves are kept).
+
+    The knot values are computed per segment in Python floats and the samples all at once
+    (the same floating-point operations, element by element, as a per-segment loop)."""
     n = len(pts)
-    out = []
+    rows = []  # per segment: t1, t2, t3, m
     for i in range(n):
         p0, p1, p2, p3 = pts[(i - 1) % n], pts[i], pts[(i + 1) % n], pts[(i + 2) % n]
         seg = float(np.hypot(*(p2 - p1)))
         m = max(1, int(math.ceil(seg / spacing)))
-        t0 = 0.0
-        t1 = t0 + max(np.hypot(*(p1 - p0)), 1e-9) ** 0.5
+        t1 = 0.0 + max(np.hypot(*(p1 - p0)), 1e-9) ** 0.5
         t2 = t1 + max(seg, 1e-9) ** 0.5
         t3 = t2 + max(np.hypot(*(p3 - p2)), 1e-9) ** 0.5
-        t = (t1 + (t2 - t1) * np.arange(m) / m)[:, None]
-        a1 = (t1 - t) / (t1 - t0) * p0 + (t - t0) / (t1 - t0) * p1
-        a2 = (t2 - t) / (t2 - t1) * p1 + (t - t1) / (t2 - t1) * p2
-        a3 = (t3 - t) / (t3 - t2) * p2 + (t - t2) / (t3 - t2) * p3
-        b1 = (t2 - t) / (t2 - t0) * a1 + (t - t0) / (t2 - t0) * a2
-        b2 = (t3 - t) / (t3 - t1) * a2 + (t - t1) / (t3 - t1) * a3
-        c = (t2 - t) / (t2 - t1) * b1 + (t - t1) / (t2 - t1) * b2
-        out.append(c)
-    return np.concatenate(out)
+        rows.append((t1, t2, t3, m))
+    t1s = np.array([r[0] for r in rows])
+    t2s = np.array([r[1] for r in rows])
+    t3s = np.array([r[2] for r in rows])
+    ms = np.array([r[3] for r in rows])
+    seg_of = np.repeat(np.arange(n), ms)
+    k = np.arange(len(seg_of)) - np.repeat(np.cumsum(ms) - ms, ms)
+    t1 = t1s[seg_of][:, None]
+    t2 = t2s[seg_of][:, None]
+    t3 = t3s[seg_of][:, None]
+    m = ms[seg_of][:, None]
+    t0 = 0.0
+    t = t1 + (t2 - t1) * k[:, None].astype(np.float64) / m
+    p0 = pts[(seg_of - 1) % n]
+    p1 = pts[seg_of]
+    p2 = pts[(seg_of + 1) % n]
+    p3 = pts[(seg_of + 2) % n]
+    a1 = (t1 - t) / (t1 - t0) * p0 + (t - t0) / (t1 - t0) * p1
+    a2 = (t2 - t) / (t2 - t1) * p1 + (t - t1) / (t2 - t1) * p2
+    a3 = (t3 - t) / (t3 - t2) * p2 + (t - t2) / (t3 - t2) * p3
+    b1 = (t2 - t) / (t2 - t0) * a1 + (t - t0) / (t2 - t0) * a2
+    b2 = (t3 - t) / (t3 - t1) * a2 + (t - t1) / (t3 - t1) * a3
+    return (t2 - t) / (t2 - t1) * b1 + (t - t1) / (t2 - t1) * b2
 
 
 # ----------------------------------------------------------------------------------------
