@@ -88,6 +88,20 @@ def bench_render(frames: int, size: int = 400, view: str = "track") -> tuple[flo
     return result["frames"] / wall, result["codec"]
 
 
+def bench_random_reset(n: int = 40) -> float:
+    """Milliseconds per ``RandomTrack-v0`` reset (a new track generated, validated and built)."""
+    import gymnasium as gym
+
+    import drivesim  # noqa: F401
+
+    env = gym.make("drivesim/RandomTrack-v0")
+    env.reset(seed=12345)
+    t = time.perf_counter()
+    for _ in range(n):
+        env.reset()
+    return (time.perf_counter() - t) / n * 1e3
+
+
 def reference_laps() -> list[tuple[str, float, float, int]]:
     """``(track, length m, lap time s, collisions)`` of the reference driver's first lap
     (episode seed 0) on every shipped track."""
@@ -136,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| simulated s / wall s | {d_sim:,.0f} | {h_sim:,.0f} | {d_sim / h_sim:.1f}x |")
     print(f"| render + {codec} encode, 400x400, frames / s (best; median) | track view {r_fps:,.0f}; {med(rd):,.0f} "
           f"/ chase view {c_fps:,.0f}; {med(rc):,.0f} | | |")
+    print(f"| RandomTrack-v0 reset (new track generated, validated, built), ms | {bench_random_reset():.1f} | | |")
     print()
     print("| reference driver, first lap (seed 0) | length (m) | lap time (s) | mean speed (m/s) | collisions |")
     print("|---|---|---|---|---|")
