@@ -25,7 +25,7 @@ def is_drivesim_env(env_id: str) -> bool:
     from drivesim import DriveEnv
 
     try:
-        creator = gym.envs.registration.load_env_creator(gym.spec(env_id).entry_point)
+        creator = gym.envs.registration.load_env_creator(gym.spec(env_id.split(":", 1)[-1]).entry_point)
     except gym.error.Error:
         return False
     return isinstance(creator, type) and issubclass(creator, DriveEnv)

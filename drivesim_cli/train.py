@@ -37,6 +37,19 @@ def _check_env(env_id: str) -> None:
         raise CLIError(f"unknown env {env_id!r}: not a registered Gymnasium id{hint}")
 
 
+def _resolve_scenario(env_id: str, env_kwargs: dict | None) -> tuple[str, dict | None]:
+    """``scenario:NAME`` -> the scenario's Gymnasium id and settings (``--env-kwargs`` on top)."""
+    if not env_id.startswith("scenario:"):
+        return env_id, env_kwargs
+    import scenarios
+
+    try:
+        gym_id, kwargs = scenarios.resolve_env(env_id.split(":", 1)[1])
+    except scenarios.ScenarioError as err:
+        raise CLIError(str(err)) from None
+    return gym_id, {**kwargs, **(env_kwargs or {})}
+
+
 def _env_kwargs(text: str | None) -> dict:
     if not text:
         return {}
@@ -59,7 +72,8 @@ def add_train_parser(sub) -> None:
     p = sub.add_parser("train", help="train an agent on a Gymnasium env",
                        description="Train an agent. The config is the algorithm's defaults, overlaid by --config FILE "
                                    "(or, without it, the tuned preset for the env if one ships), then by --set KEY=VALUE.")
-    p.add_argument("--env", required=True, help="Gymnasium id, e.g. CartPole-v1, MountainCarContinuous-v0, drivesim/Track-v0")
+    p.add_argument("--env", required=True, help="Gymnasium id (CartPole-v1, MountainCarContinuous-v0, drivesim/RandomTrack-v0, ...) "
+                                                "or scenario:NAME (see `drivesim scenarios`)")
     p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
     p.add_argument("--seed", type=int, default=0)
     _budget(p)
@@ -85,6 +99,7 @@ def run_train(args) -> int:
     if args.algo not in ALGOS:
         raise CLIError(f"unknown algorithm {args.algo!r}; choose one of {', '.join(ALGOS)}")
     _register_envs()
+    args.env, scenario_kwargs = _resolve_scenario(args.env, _env_kwargs(args.env_kwargs))
     _check_env(args.env)
     try:
         overrides = parse_overrides(args.set)
@@ -101,7 +116,7 @@ def run_train(args) -> int:
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
     print(f"drivesim train: {args.algo} on {args.env}, seed {args.seed}, config from {source}", file=sys.stderr)
-    env_kwargs = _env_kwargs(args.env_kwargs)
+    env_kwargs = scenario_kwargs
     evaluator = _heldout_evaluator(args, env_kwargs)
     try:
         result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, episodes=args.episodes, out_dir=args.out,
@@ -192,10 +207,11 @@ def run_eval(args) -> int:
         policy = agents.load_policy(resolve_checkpoint(args.checkpoint))
     except agents.CheckpointError as err:
         raise CLIError(str(err)) from None
+    env_kwargs = _env_kwargs(args.env_kwargs) if args.env_kwargs else None
     if args.env:
+        args.env, env_kwargs = _resolve_scenario(args.env, env_kwargs)
         _check_env(args.env)
     env_id = args.env or policy.env_id
-    env_kwargs = _env_kwargs(args.env_kwargs) if args.env_kwargs else None
     episodes = None
     from drivesim_cli.driving import is_drivesim_env
 

@@ -37,3 +37,37 @@ def test_quickstart_runs_end_to_end_and_writes_every_file(tmp_path, capsys):
 def test_quickstart_rejects_bad_input(tmp_path, capsys, argv, message):
     assert main(["quickstart", "--out", str(tmp_path), *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_train_on_a_scenario_by_name_keeps_its_settings(tmp_path, capsys):
+    import agents
+
+    out = tmp_path / "slalom"
+    rc = main(["train", "--env", "scenario:slalom", "--algo", "hybrid", "--steps", "1024", "--out", str(out),
+               "--no-progress", "--no-tensorboard", "--env-kwargs", '{"friction": 0.8}'])
+    assert rc == 0
+    policy = agents.load_policy(out / "checkpoint.pt")
+    assert policy.env_id.endswith("drivesim/Track-v0")
+    assert policy.env_kwargs["track"] == "oval" and len(policy.env_kwargs["obstacles"]) == 6
+    assert policy.env_kwargs["friction"] == 0.8  # --env-kwargs on top of the scenario's settings
+
+    assert main(["eval", "--checkpoint", str(out), "--episodes", "1", "--env", "scenario:lap-oval",
+                 "--json", str(tmp_path / "e.json")]) == 0
+    report = json.loads((tmp_path / "e.json").read_text())
+    assert report["per_episode"][0]["track"] == "oval" and "laps" in report["per_episode"][0]
+
+    assert main(["train", "--env", "scenario:no-such-scenario", "--algo", "hybrid", "--steps", "1024",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "no-such-scenario" in capsys.readouterr().err
+
+
+def test_train_heldout_keeps_the_best_checkpoint(tmp_path):
+    out = tmp_path / "run"
+    assert main(["train", "--env", "drivesim/RandomTrack-v0", "--algo", "hybrid", "--steps", "2048", "--out", str(out),
+                 "--heldout", "1", "--eval-every", "1024", "--no-progress", "--no-tensorboard"]) == 0
+    with open(out / "heldout.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["step"]) for r in rows] == [1024, 2048] and rows[0]["best"] == "1"
+    assert (out / "best.pt").is_file()
+    assert main(["train", "--env", "CartPole-v1", "--algo", "hybrid", "--steps", "1024", "--out", str(tmp_path / "cp"),
+                 "--heldout", "2"]) == 2
