@@ -90,7 +90,8 @@ def main() -> int:
     for name, budget in (("hybrid", f"{args.episodes} episodes"), ("sb3-ppo", f"{args.sb3_steps} steps")):
         rs = [r for r in results if r["agent"] == name]
         ok = sum(r["eval_mean"] >= THRESHOLD for r in rs)
-        print(f"| {name} | {budget} | {ok}/{len(rs)} | {', '.join(f'{r['eval_mean']:.1f}' for r in rs)} | "
+        evals = ", ".join(f"{r['eval_mean']:.1f}" for r in rs)
+        print(f"| {name} | {budget} | {ok}/{len(rs)} | {evals} | "
               f"{np.median([r['train_seconds'] for r in rs]):.0f} |")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
