@@ -9,10 +9,10 @@ seeds from 1,000,000 up): success is a lap without touching a wall. A run reache
 target at the first evaluation with at least ``--target`` completion; its wall time is the
 training time up to then, evaluation excluded, for every learner alike. SB3 PPO uses the
 same rollout and optimiser settings as the presets (8 envs x 128 steps, 10 epochs of 256,
-lr 3e-4 linear, gamma 0.995, GAE 0.95, clip 0.2) with ``VecNormalize`` for the observations,
+lr 1e-4 linear, gamma 0.995, GAE 0.95, clip 0.2, initial action std e^-1) with ``VecNormalize`` for the observations,
 since this project's agents normalise observations too. One torch thread each.
 
-    python bench/bench_driving.py --seeds 3 --steps 600000 --json bench/results/driving.json
+    python bench/bench_driving.py --seeds 3 --steps 800000 --json bench/results/driving.json
 """
 
 from __future__ import annotations
@@ -68,10 +68,10 @@ def run_sb3(seed: int, steps: int, every: int, tracks, reference, target: float)
     from stable_baselines3.common.vec_env import VecNormalize
 
     venv = VecNormalize(make_vec_env(ENV, n_envs=8, seed=seed), norm_obs=True, norm_reward=False)
-    lin = lambda f: f * 3e-4  # noqa: E731  (SB3 passes the remaining fraction)
+    lin = lambda f: f * 1e-4  # noqa: E731  (SB3 passes the remaining fraction)
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=10, learning_rate=lin, gamma=0.995,
                 gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5,
-                policy_kwargs={"net_arch": [64, 64], "activation_fn": torch.nn.Tanh}, seed=seed, verbose=0, device="cpu")
+                policy_kwargs={"net_arch": [64, 64], "activation_fn": torch.nn.Tanh, "log_std_init": -1.0}, seed=seed, verbose=0, device="cpu")
     evals: list = []
 
     class Evaluate(BaseCallback):
@@ -116,7 +116,7 @@ def _median(values):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=600_000, help="env-step budget of every learner")
+    ap.add_argument("--steps", type=int, default=800_000, help="env-step budget of every learner")
     ap.add_argument("--eval-every", type=int, default=50_000)
     ap.add_argument("--heldout", type=int, default=20)
     ap.add_argument("--target", type=float, default=0.9, help="held-out clean-lap completion to reach")
@@ -131,8 +131,8 @@ def main() -> None:
     print(f"reference driver: {ref['completion']:.0%} clean laps, mean lap {ref['mean_lap_time']:.2f} s "
           f"({time.perf_counter() - t:.1f} s)", flush=True)
     runs = []
-    for learner in args.learners.split(","):
-        for seed in range(args.seeds):
+    for seed in range(args.seeds):  # seed-major, so that the machine's load falls on every learner alike
+        for learner in args.learners.split(","):
             print(f"{learner} seed {seed}", flush=True)
             if learner == "sb3-ppo":
                 runs.append(run_sb3(seed, args.steps, args.eval_every, tracks, reference, args.target))
