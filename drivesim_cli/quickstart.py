@@ -20,7 +20,7 @@ from pathlib import Path
 from drivesim_cli import CLIError
 
 DEFAULT_ENV = "drivesim/RandomTrack-v0"
-DEFAULT_STEPS = 300_000
+DEFAULT_STEPS = 600_000
 
 
 def add_quickstart_parser(sub) -> None:
