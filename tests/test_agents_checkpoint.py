@@ -1,5 +1,6 @@
 """Checkpoints: round trip, resume, and clear errors for corrupt or mismatched files."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -95,15 +96,19 @@ def test_mismatched_env_is_a_clear_error(tmp_path):
     policy = agents.load_policy(r.checkpoint)
     with pytest.raises(CheckpointError, match="observation space .* does not match"):
         agents.evaluate(policy, episodes=1, env_id="MountainCarContinuous-v0")
+    # a policy claiming 3 actions against CartPole's 2
+    three = Policy(policy.actor, policy.obs_norm, policy.observation_space, gym.spaces.Discrete(3), policy.env_id, policy.env_kwargs)
     with pytest.raises(CheckpointError, match="action space .* does not match"):
-        agents.evaluate(policy, episodes=1, env_id="CartPole-v1", env_kwargs={}) if False else _action_mismatch(policy)
+        agents.evaluate(three, episodes=1)
 
 
-def _action_mismatch(policy):
-    # Acrobot has 6 observations; fake a CartPole-shaped policy with 3 actions instead
-    p = Policy(policy.actor, policy.obs_norm, policy.observation_space, __import__("gymnasium").spaces.Discrete(3),
-               policy.env_id, policy.env_kwargs)
-    agents.evaluate(p, episodes=1)
+def test_resume_refuses_a_checkpoint_edited_to_another_env(tmp_path):
+    r, _ = _train(tmp_path)
+    ckpt = torch.load(r.checkpoint, weights_only=True)
+    ckpt["env_id"] = "Acrobot-v1"  # 6 observations, 3 actions
+    torch.save(ckpt, r.checkpoint)
+    with pytest.raises(CheckpointError, match="does not match"):
+        agents.resume(tmp_path, steps=256, progress=False, tensorboard=False)
 
 
 def test_atomic_write_leaves_no_temp_files(tmp_path):
