@@ -7,7 +7,7 @@ current deterministic policy plays 100 evaluation episodes (agents.evaluate, see
 1_000_000 + i); a run is solved at the first evaluation with mean >= 475. Wall time is
 the training time up to that evaluation, evaluation time excluded, for both.
 
-    python bench/bench_cartpole.py --seeds 5 --json bench/results/cartpole.json
+    python bench/bench_cartpole.py --seeds 5 --json bench/validate/benchmarks/cartpole.json
 """
 
 from __future__ import annotations

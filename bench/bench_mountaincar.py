@@ -3,7 +3,7 @@ Stable-Baselines3 PPO with the rl-baselines3-zoo MountainCarContinuous-v0 hyperp
 (gSDE, VecNormalize, 20,000 steps), in the same run and with the same evaluator: the final
 deterministic policy plays 100 episodes (seeds 1_000_000 + i); solved means mean >= 90.
 
-    python bench/bench_mountaincar.py --seeds 5 --sb3-seeds 3 --json bench/results/mountaincar.json
+    python bench/bench_mountaincar.py --seeds 5 --sb3-seeds 3 --json bench/validate/benchmarks/mountaincar.json
 """
 
 from __future__ import annotations
