@@ -20,7 +20,7 @@ from pathlib import Path
 from drivesim_cli import CLIError
 
 DEFAULT_ENV = "drivesim/RandomTrack-v0"
-DEFAULT_STEPS = 600_000
+DEFAULT_STEPS = 1_000_000  # the pretrained driver's recipe: the same seed reproduces it
 
 
 def add_quickstart_parser(sub) -> None:
@@ -33,8 +33,8 @@ def add_quickstart_parser(sub) -> None:
     p.add_argument("--algo", default="hybrid", choices=("hybrid", "ppo", "ac", "hybrid-online"))
     p.add_argument("--env", default=DEFAULT_ENV, help=f"a drivesim env id (default {DEFAULT_ENV})")
     p.add_argument("--heldout", type=int, default=20, metavar="N", help="held-out tracks for evaluation (default 20)")
-    p.add_argument("--eval-every", type=int, default=None, metavar="STEPS",
-                   help="held-out evaluation period in env steps (default: 1/6 of the budget)")
+    p.add_argument("--eval-every", type=int, default=100_000, metavar="STEPS",
+                   help="held-out evaluation period in env steps (default 100,000)")
     p.add_argument("--video-track", default="oval", help="track of the rendered lap (default oval)")
     p.add_argument("--no-video", action="store_true", help="skip the mp4")
     p.set_defaults(func=run)
@@ -49,6 +49,8 @@ def run(args) -> int:
 
     if args.steps <= 0:
         raise CLIError(f"--steps must be positive, got {args.steps}")
+    if args.eval_every < 1:
+        raise CLIError(f"--eval-every must be positive, got {args.eval_every}")
     if args.heldout < 1:
         raise CLIError(f"--heldout must be at least 1, got {args.heldout}")
     if not is_drivesim_env(args.env):
@@ -56,7 +58,7 @@ def run(args) -> int:
     out = Path(args.out)
     run_dir = out / "run"
     tracks = heldout_tracks(args.heldout)
-    every = args.eval_every or max(args.steps // 6, 1)
+    every = args.eval_every
     from tqdm import tqdm
 
     echo = lambda msg: tqdm.write(msg, file=sys.stderr)  # noqa: E731  (keeps the progress bar intact)
