@@ -21,10 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import agents  # noqa: E402
 import drivesim  # noqa: E402
-from drivesim.evaluation import heldout_tracks, lap_trials  # noqa: E402
+from drivesim.evaluation import TEST_SEED_START, heldout_tracks, lap_trials  # noqa: E402
 from drivesim_cli.driving import evaluation_table, plot_learning_curve  # noqa: E402
-
-TEST_SEED_START = 2_000_000
 
 
 def main() -> None:

@@ -31,6 +31,9 @@ DriverFactory = Callable[[gym.Env], Policy]
 
 #: first generator seed of the held-out tracks: RandomTrack-v0 trains on seeds below it
 HELDOUT_SEED_START = 1_000_000
+#: first generator seed of the test tracks: held out too, and apart from the held-out tracks
+#: that training uses to pick its best checkpoint, so that a final evaluation is unbiased
+TEST_SEED_START = 2_000_000
 
 
 def heldout_tracks(count: int, start: int = HELDOUT_SEED_START) -> list[str]:

@@ -43,7 +43,7 @@ def add_quickstart_parser(sub) -> None:
 def run(args) -> int:
     import agents
     from drivesim import ReferenceDriver
-    from drivesim.evaluation import heldout_tracks, lap_trials
+    from drivesim.evaluation import TEST_SEED_START, heldout_tracks, lap_trials
 
     from drivesim_cli.driving import HeldoutEvaluator, evaluation_table, is_drivesim_env, plot_learning_curve
 
@@ -79,13 +79,16 @@ def run(args) -> int:
     echo("[2/4] plotting the learning curve")
     curve = plot_learning_curve(run_dir, out / "learning_curve.png", title=f"{args.algo} on {args.env}, seed {args.seed}")
 
-    echo(f"[3/4] evaluating {checkpoint.name} and the reference driver on {len(tracks)} held-out tracks")
+    # the best checkpoint was picked on `tracks`: judge it on others, never seen at all
+    test_tracks = heldout_tracks(args.heldout, start=TEST_SEED_START)
+    echo(f"[3/4] evaluating {checkpoint.name} and the reference driver on {len(test_tracks)} test tracks")
     policy = agents.load_policy(checkpoint)
-    mine = lap_trials(lambda env: policy, tracks)
-    ref = lap_trials(lambda env: ReferenceDriver(env), tracks)
+    mine = lap_trials(lambda env: policy, test_tracks)
+    ref = lap_trials(lambda env: ReferenceDriver(env), test_tracks)
     table, data = evaluation_table(mine, ref, agent_name=f"{args.algo} ({checkpoint.name})")
     header = (f"# Evaluation of {checkpoint}\n\nTrained {result.steps:,} env steps in {result.train_seconds:.0f} s "
-              f"on {args.env} (seed {args.seed}); held-out tracks: generator seeds {tracks[0]} to {tracks[-1]}.\n\n")
+              f"on {args.env} (seed {args.seed}); best checkpoint picked on held-out tracks {tracks[0]} to "
+              f"{tracks[-1]}; evaluated on test tracks {test_tracks[0]} to {test_tracks[-1]}, seen by neither.\n\n")
     (out / "evaluation.md").write_text(header + table)
     (out / "evaluation.json").write_text(json.dumps({"checkpoint": str(checkpoint), "steps": result.steps,
                                                      "train_seconds": result.train_seconds, **data}, indent=2))
