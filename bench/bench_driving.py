@@ -12,7 +12,7 @@ same rollout and optimiser settings as the presets (8 envs x 128 steps, 10 epoch
 lr 1e-4 linear, gamma 0.995, GAE 0.95, clip 0.2, initial action std e^-1) with ``VecNormalize`` for the observations,
 since this project's agents normalise observations too. One torch thread each.
 
-    python bench/bench_driving.py --seeds 3 --steps 800000 --json bench/results/driving.json
+    python bench/bench_driving.py --seeds 3 --steps 800000 --json bench/results/driving.json --plot bench/results/driving.png
 """
 
 from __future__ import annotations
@@ -113,6 +113,34 @@ def _median(values):
     return statistics.median(values) if values else None
 
 
+def plot(runs: list, reference: dict, target: float, path: Path) -> None:
+    """Held-out clean-lap completion against training wall time, one line per run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = {"hybrid": "tab:green", "ppo": "tab:blue", "sb3-ppo": "tab:orange"}
+    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=110)
+    seen = set()
+    for r in runs:
+        xs = [e["train_seconds"] / 60 for e in r["evals"]]
+        ys = [100 * e["completion"] for e in r["evals"]]
+        label = r["learner"] if r["learner"] not in seen else None
+        seen.add(r["learner"])
+        ax.plot(xs, ys, "-o", ms=3, color=colours.get(r["learner"]), alpha=0.8, label=label)
+    ax.axhline(100 * target, ls="--", color="grey", lw=1, label=f"target {target:.0%}")
+    ax.set_xlabel("training wall time (minutes, evaluation excluded)")
+    ax.set_ylabel("held-out clean laps (%)")
+    ax.set_ylim(-2, 102)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(f"learning to drive on drivesim/RandomTrack-v0 (reference driver: {reference['mean_lap_time']:.1f} s laps)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
@@ -122,7 +150,13 @@ def main() -> None:
     ap.add_argument("--target", type=float, default=0.9, help="held-out clean-lap completion to reach")
     ap.add_argument("--learners", default="hybrid,ppo,sb3-ppo")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--plot", type=Path, help="write the completion-against-wall-time curves here (PNG)")
+    ap.add_argument("--replot", type=Path, metavar="JSON", help="only redraw --plot from a results file")
     args = ap.parse_args()
+    if args.replot:
+        data = json.loads(args.replot.read_text())
+        plot(data["runs"], data["reference"], float(data["args"]["target"]), args.plot)
+        return
     torch.set_num_threads(1)
     tracks = heldout_tracks(args.heldout)
     t = time.perf_counter()
@@ -150,6 +184,8 @@ def main() -> None:
         n = sum(r["reached"] for r in rs)
         print(f"{learner:8s} {n:>5d}/{len(rs):<2d} {_median([r['steps_to_target'] for r in rs]) or '-':>13} "
               f"{_median([r['seconds_to_target'] for r in rs]) or '-':>9} {_median([r['lap_time_ratio_at_target'] for r in rs]) or '-':>8}")
+    if args.plot:
+        plot(runs, ref, args.target, args.plot)
     hyb, sb3 = _median([r["seconds_to_target"] for r in by.get("hybrid", [])]), _median([r["seconds_to_target"] for r in by.get("sb3-ppo", [])])
     if hyb and sb3:
         print(f"hybrid / SB3 PPO wall time to the target (medians): {hyb / sb3:.2f}")
