@@ -14,7 +14,7 @@ def add_validate_parser(sub) -> None:
                                    "writes DIR/report.md with block tables, solved episodes, a final 100-episode deterministic "
                                    "evaluation and PNG plots. Finished runs in DIR are reused, so an interrupted run can be completed.")
     p.add_argument("--out", required=True, help="output directory (report.md, *.png, runs/)")
-    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--seeds", type=int, default=None, help="seeds per algorithm (default 5, or 2 with --quick)")
     p.add_argument("--quick", action="store_true", help="a minutes-long smoke version (short budgets, 10-episode evaluation)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes (default: min(2, cores))")
     p.add_argument("--algos", default="ac,hybrid-online,hybrid,ppo", help="comma-separated subset of the algorithms")
@@ -26,6 +26,8 @@ def add_validate_parser(sub) -> None:
 def run_validate(args) -> int:
     from agents.validate import ALGOS, PAPER, run_validation
 
+    if args.seeds is None:
+        args.seeds = 2 if args.quick else 5
     if args.seeds <= 0 or args.workers <= 0:
         raise CLIError("--seeds and --workers must be positive")
     algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())
