@@ -144,6 +144,7 @@ def plot(runs: list, reference: dict, target: float, path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seed-start", type=int, default=0, help="first seed (to split the seeds over processes)")
     ap.add_argument("--steps", type=int, default=800_000, help="env-step budget of every learner")
     ap.add_argument("--eval-every", type=int, default=50_000)
     ap.add_argument("--heldout", type=int, default=20)
@@ -165,7 +166,7 @@ def main() -> None:
     print(f"reference driver: {ref['completion']:.0%} clean laps, mean lap {ref['mean_lap_time']:.2f} s "
           f"({time.perf_counter() - t:.1f} s)", flush=True)
     runs = []
-    for seed in range(args.seeds):  # seed-major, so that the machine's load falls on every learner alike
+    for seed in range(args.seed_start, args.seed_start + args.seeds):  # seed-major, so that the machine's load falls on every learner alike
         for learner in args.learners.split(","):
             print(f"{learner} seed {seed}", flush=True)
             if learner == "sb3-ppo":
