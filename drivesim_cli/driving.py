@@ -145,12 +145,12 @@ def evaluation_table(agent_trials, reference_trials, agent_name: str = "trained 
     rel = relative_lap_times(agent_trials, reference_trials)
     fmt = lambda v, spec: "-" if isinstance(v, float) and math.isnan(v) else format(v, spec)  # noqa: E731
     lines = [
-        f"| driver | tracks | clean laps | mean lap time (s) | mean return | collisions |",
+        "| driver | tracks | clean laps | mean lap time (s) | mean return | collisions |",
         "|---|---|---|---|---|---|",
         f"| {agent_name} | {a['trials']} | {a['completion']:.0%} | {fmt(a['mean_lap_time'], '.2f')} | {a['mean_return']:.1f} | {a['collisions']} |",
         f"| reference driver | {r['trials']} | {r['completion']:.0%} | {fmt(r['mean_lap_time'], '.2f')} | {r['mean_return']:.1f} | {r['collisions']} |",
         "",
-        f"Lap time relative to the reference driver, on tracks both lapped: "
+        "Lap time relative to the reference driver, on tracks both lapped: "
         + (f"mean {sum(rel) / len(rel):.3f}, worst {max(rel):.3f} ({len(rel)} tracks)" if rel else "no track lapped by both"),
         "",
         "| track | agent | agent lap (s) | reference lap (s) |",

@@ -94,7 +94,7 @@ def add_train_parser(sub) -> None:
 
 def run_train(args) -> int:
     import agents
-    from agents.config import config_class, describe, parse_overrides, resolve_config, to_dict
+    from agents.config import parse_overrides, resolve_config, to_dict
 
     if args.algo not in ALGOS:
         raise CLIError(f"unknown algorithm {args.algo!r}; choose one of {', '.join(ALGOS)}")
