@@ -118,12 +118,20 @@ def lap_trial(env: gym.Env, policy: Policy, seed: int = 0) -> LapTrial:
     )
 
 
+def is_drivesim_env(env_id: str) -> bool:
+    """True for ids whose env is a drivesim DriveEnv (``drivesim/...`` or ``drivesim:drivesim/...``)."""
+    try:
+        creator = gym.envs.registration.load_env_creator(gym.spec(env_id.split(":", 1)[-1]).entry_point)
+    except gym.error.Error:
+        return False
+    return isinstance(creator, type) and issubclass(creator, DriveEnv)
+
+
 def lap_trials(make_driver: DriverFactory, tracks: Iterable[str], seed: int = 0,
                env_id: str = "drivesim/Track-v0", **env_kwargs: Any) -> list[LapTrial]:
     """One lap trial per track (episode seed ``seed``); ``env_kwargs`` go to ``gymnasium.make``
     (``max_steps`` defaults to the env's, which leaves time for a lap of any generated track)."""
-    creator = gym.envs.registration.load_env_creator(gym.spec(env_id).entry_point)
-    if not (isinstance(creator, type) and issubclass(creator, DriveEnv)):
+    if not is_drivesim_env(env_id):
         raise ValueError(f"{env_id!r} is not a drivesim env: lap trials need drivesim's tracks, laps and collisions")
     results = []
     for track in tracks:

@@ -18,17 +18,18 @@ HELDOUT_FIELDS = ("step", "train_seconds", "wall_seconds", "completion", "mean_l
 
 
 def is_drivesim_env(env_id: str) -> bool:
-    """True for ids whose env is a drivesim DriveEnv (``drivesim/...`` or ``drivesim:drivesim/...``)."""
-    import gymnasium as gym
+    """True for ids whose env is a drivesim DriveEnv (registers drivesim's ids first)."""
+    from drivesim.evaluation import is_drivesim_env as _is_drivesim_env
 
-    import drivesim  # noqa: F401  (registers the ids)
-    from drivesim import DriveEnv
+    return _is_drivesim_env(env_id)
 
-    try:
-        creator = gym.envs.registration.load_env_creator(gym.spec(env_id.split(":", 1)[-1]).entry_point)
-    except gym.error.Error:
-        return False
-    return isinstance(creator, type) and issubclass(creator, DriveEnv)
+
+def on_track(env_id: str, env_kwargs: dict[str, Any], track: str) -> tuple[str, dict[str, Any]]:
+    """The env id and settings that drive ``track``: a random-track env (e.g. a checkpoint's
+    training env) becomes its one-track twin, keeping every other setting."""
+    kwargs = {k: v for k, v in env_kwargs.items() if k != "track_seed_range"}
+    kwargs["track"] = track
+    return env_id.replace("RandomTrack", "Track"), kwargs
 
 
 class HeldoutEvaluator:

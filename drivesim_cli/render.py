@@ -95,10 +95,9 @@ def run(args) -> int:
         if args.track is not None:
             if "RandomTrack" in env_id and args.env is not None:
                 raise CLIError("--track does not apply to drivesim/RandomTrack-v0 (use drivesim/Track-v0 --track random:SEED)")
-            if "RandomTrack" in env_id:  # a checkpoint trained on random tracks, shown on a given one
-                env_id = env_id.replace("RandomTrack", "Track")
-                env_kwargs.pop("track_seed_range", None)
-            env_kwargs["track"] = args.track
+            from drivesim_cli.driving import on_track
+
+            env_id, env_kwargs = on_track(env_id, env_kwargs, args.track)
     elif args.track is not None:
         raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
     env = _make_env(env_id, env_kwargs)

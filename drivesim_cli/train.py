@@ -251,11 +251,11 @@ def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args):
     from drivesim.evaluation import drive
     from drivesim.tracks import TrackError
 
+    from drivesim_cli.driving import on_track
+
     kwargs = dict(policy.env_kwargs if env_kwargs is None else env_kwargs)
     if args.track:
-        env_id = "drivesim/Track-v0" if "RandomTrack" in env_id else env_id
-        kwargs.pop("track_seed_range", None)
-        kwargs["track"] = args.track
+        env_id, kwargs = on_track(env_id, kwargs, args.track)
     try:
         env = gym.make(env_id, **kwargs)
     except (TrackError, TypeError, ValueError) as err:
