@@ -5,7 +5,8 @@
     import gymnasium as gym
     env = gym.make("drivesim:drivesim/Track-v0", track="oval")
 
-Public API: :class:`DriveEnv`, :class:`RandomTrackEnv`, :class:`EnvConfig`,
+Public API: :class:`DriveEnv`, :class:`RandomTrackEnv`, :class:`EnvConfig` (and its
+:class:`EnvConfigError`),
 :class:`ReferenceDriver`, the :mod:`drivesim.tracks` module (``Track``, ``load_track``,
 ``list_tracks``, ``generate_track``, ``TrackError``) and :mod:`drivesim.video`
 (``record_episode``).
@@ -17,13 +18,15 @@ from gymnasium.envs.registration import register, registry
 
 from . import tracks, video
 from .driver import ReferenceDriver
-from .env import DriveEnv, EnvConfig, RandomTrackEnv
+from .config import EnvConfig, EnvConfigError
+from .env import DriveEnv, RandomTrackEnv
 from .tracks import Track, TrackError, generate_track, list_tracks, load_track
 
 __all__ = [
     "DriveEnv",
     "RandomTrackEnv",
     "EnvConfig",
+    "EnvConfigError",
     "ReferenceDriver",
     "Track",
     "TrackError",

@@ -25,14 +25,9 @@ from dataclasses import dataclass
 
 import pymunk
 
-try:  # the private cffi binding: about 3x cheaper than the property wrappers in the hot loop
-    from pymunk._chipmunk_cffi import lib as _lib
-
-    _RAW = all(hasattr(_lib, f) for f in ("cpBodyGetAngle", "cpBodyGetVelocity", "cpBodySetVelocity",
-                                          "cpBodyGetAngularVelocity", "cpBodySetAngularVelocity", "cpSpaceStep",
-                                          "cpBodyGetPosition"))
-except Exception:  # pragma: no cover
-    _RAW = False
+# the private cffi binding (probed once in drivesim.chipmunk): about 3x cheaper than the property
+# wrappers in the hot loop
+from .chipmunk import AVAILABLE as _RAW, lib as _lib
 
 G = 9.81
 

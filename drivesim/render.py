@@ -149,11 +149,11 @@ class Renderer:
             self._draw_static_near(frame, m, scale, x, y)
         lw = max(1, int(round(min(self.w, self.h) / 300)))
         # trail
-        trail = env._trail[-600:]
+        trail = env.trail[-600:]
         if len(trail) > 1:
             cv2.polylines(frame, [_px(np.asarray(trail), m)], False, TRAIL, lw, cv2.LINE_AA, _SHIFT)
         # rays
-        rays = env._last_rays
+        rays = env.last_rays
         if rays is not None:
             r = env.config.ray_range
             angs = env.sensor.angles + ang
@@ -171,7 +171,7 @@ class Renderer:
         c, s = math.cos(ang), math.sin(ang)
         body_pts = np.array([[x + c * hl - s * hw, y + s * hl + c * hw], [x - c * hl - s * hw, y - s * hl + c * hw],
                              [x - c * hl + s * hw, y - s * hl - c * hw], [x + c * hl + s * hw, y + s * hl - c * hw]])
-        hit = env._touching > 0
+        hit = env.contacts.touching > 0
         cv2.fillPoly(frame, [_px(body_pts, m)], CAR_HIT if hit else CAR, cv2.LINE_AA, _SHIFT)
         nose = np.array([[x + c * hl * 0.9, y + s * hl * 0.9], [x + c * hl * 0.3, y + s * hl * 0.3]])
         q = _px(nose, m)
@@ -183,10 +183,11 @@ class Renderer:
         fs = max(0.35, min(self.w, self.h) / 900)
         th = 1
         speed = env.car.speed * 3.6
-        lap_time = env._time - env._lap_start
-        lines = [f"{speed:5.0f} km/h", f"lap {env._laps + 1}  {lap_time:5.1f} s"]
-        if env._lap_times:
-            lines.append(f"last {env._lap_times[-1]:5.1f} s")
+        progress = env.progress
+        lap_time = env.time - progress.lap_start
+        lines = [f"{speed:5.0f} km/h", f"lap {progress.laps + 1}  {lap_time:5.1f} s"]
+        if progress.lap_times:
+            lines.append(f"last {progress.lap_times[-1]:5.1f} s")
         y0 = int(16 * fs / 0.45)
         box_h = y0 * len(lines) + 6
         box_w = int(140 * fs / 0.45)

@@ -21,12 +21,7 @@ import pymunk
 
 from .car import CAT_CAR, CAT_OBSTACLE, CAT_WALL
 
-try:  # pymunk >= 6 ships a cffi binding; private, hence the fallback
-    from pymunk._chipmunk_cffi import ffi as _ffi, lib as _lib
-
-    _RAW = hasattr(_lib, "cpSpaceSegmentQueryFirst") and hasattr(_lib, "cpSpacePointQueryNearest")
-except Exception:  # pragma: no cover
-    _RAW = False
+from .chipmunk import AVAILABLE as _RAW, ffi as _ffi, lib as _lib  # the private binding, probed once
 
 ALL_CATEGORIES = 0xFFFFFFFF
 

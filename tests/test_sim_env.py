@@ -386,5 +386,5 @@ def test_contact_penalty_charges_every_step_along_a_wall():
     rewards, env = run(1.0)
     touching_steps = sum(r == -1.0 for r in rewards)
     assert touching_steps > 3 and sum(r for r in rewards) == -touching_steps
-    assert touching_steps > env._collisions  # more than one charge per contact
+    assert touching_steps > env.collisions  # more than one charge per contact
     assert all(r == 0.0 for r in run(0.0)[0])

@@ -1,0 +1,39 @@
+"""The one probe of pymunk's private cffi binding to Chipmunk (``pymunk._chipmunk_cffi``).
+
+drivesim calls Chipmunk directly where pymunk's property wrappers cost most: the car's
+physics sub-step (:mod:`drivesim.car`), the ray casts and the clearance query
+(:mod:`drivesim.sensors`), and building thousands of static wall shapes
+(:mod:`drivesim.world`). About 3x cheaper there; the results are the same numbers.
+
+The binding is private, so it is probed once, here, for every function drivesim calls. If it
+is missing or lacks one of them, ``AVAILABLE`` is False and every caller takes pymunk's
+public API instead (``ffi`` and ``lib`` are then None).
+"""
+
+from __future__ import annotations
+
+__all__ = ["AVAILABLE", "ffi", "lib", "FUNCTIONS"]
+
+#: every Chipmunk function drivesim calls through the binding
+FUNCTIONS = (
+    # drivesim.car
+    "cpBodyGetAngle", "cpBodyGetVelocity", "cpBodySetVelocity", "cpBodyGetAngularVelocity",
+    "cpBodySetAngularVelocity", "cpBodyGetPosition", "cpSpaceStep",
+    # drivesim.sensors
+    "cpSpaceSegmentQueryFirst", "cpSpacePointQueryNearest",
+    # drivesim.world
+    "cpShapeSetFriction", "cpShapeSetElasticity", "cpShapeSetCollisionType", "cpShapeSetFilter",
+    "cpSegmentShapeNew", "cpPolyShapeNewRaw", "cpSpaceAddShape", "cpSpaceRemoveShape", "cpShapeFree",
+    "cpShapeGetSpace",
+)
+
+try:
+    from pymunk._chipmunk_cffi import ffi, lib
+
+    AVAILABLE = all(hasattr(lib, name) for name in FUNCTIONS)
+except Exception:  # pragma: no cover (a pymunk without the binding)
+    ffi = lib = None
+    AVAILABLE = False
+
+if not AVAILABLE:  # pragma: no cover
+    ffi = lib = None

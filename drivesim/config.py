@@ -1,0 +1,309 @@
+"""A drivesim env's settings: :class:`EnvConfig`, the one owner of every keyword argument.
+
+Every field is a keyword argument of ``gymnasium.make("drivesim/Track-v0", ...)``; its
+default, its valid values and its meaning live in the field's declaration below, and
+nowhere else: the env's docstring, the README's and ``docs/architecture.md``'s keyword
+tables are :func:`markdown_table` (the docs are tested against it), and ``scenarios``
+validates a scenario file's ``[env]`` table by building an ``EnvConfig``.
+
+Building one validates it (``EnvConfig(**kwargs)`` or :meth:`EnvConfig.from_kwargs`): a bad
+value raises :class:`EnvConfigError` naming the key (``err.key``), an unknown keyword
+:class:`UnknownSettingError` (also a ``TypeError``, as for any unexpected keyword). The
+config is frozen; ``dataclasses.replace(cfg, friction=0.7)`` gives a new, validated one.
+
+What the config does *not* check: whether a track file is valid and whether obstacles and
+the start pose fit on the track; :func:`drivesim.world.resolve_track` does (the same error
+type, with ``key`` ``"track"``, ``"obstacles"`` or ``"start"``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .tracks import Obstacle, Track, TrackError, parse_start
+
+__all__ = ["EnvConfig", "EnvConfigError", "UnknownSettingError", "markdown_table"]
+
+
+class EnvConfigError(ValueError):
+    """A drivesim setting with a bad value. ``key`` names the setting, ``value`` is what was
+    given and ``problem`` says what is wrong; the message is ``drivesim: key=value: problem``."""
+
+    def __init__(self, key: str, value: Any, problem: str, message: str | None = None):
+        self.key = key
+        self.value = value
+        self.problem = problem
+        super().__init__(message or f"drivesim: {key}={value!r}: {problem}")
+
+
+class UnknownSettingError(EnvConfigError, TypeError):
+    """A keyword that this env does not accept (a ``TypeError``, like any unexpected keyword).
+
+    ``gymnasium.make`` re-raises a ``TypeError`` as ``type(err)(message)``: built from a
+    message alone, ``key`` is taken from the original error it chains (``__cause__``)."""
+
+    def __init__(self, key: str, value: Any = None, problem: str | None = None, message: str | None = None):
+        if problem is None:  # gymnasium.make's re-raise: one message
+            TypeError.__init__(self, key)
+            self.key = self.value = None
+            self.problem = key
+            return
+        super().__init__(key, value, problem, message)
+
+    def __getattribute__(self, name: str) -> Any:
+        value = super().__getattribute__(name)
+        if value is None and name in ("key", "value"):
+            cause = super().__getattribute__("__cause__")
+            if isinstance(cause, EnvConfigError):
+                return getattr(cause, name)
+        return value
+
+
+# -- the checks of single values: each returns the normalised value or raises EnvConfigError --------
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+@dataclass(frozen=True)
+class Real:
+    """A finite number in ``[lo, hi]`` (``lo_open``: ``lo`` itself excluded), made a float."""
+
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+
+    def __call__(self, key: str, v: Any) -> float:
+        if not _is_real(v) or not math.isfinite(v):
+            raise EnvConfigError(key, v, "must be a finite number")
+        if self.lo is not None and (v < self.lo or (self.lo_open and v == self.lo)):
+            raise EnvConfigError(key, v, f"must be {'>' if self.lo_open else '>='} {self.lo:g}")
+        if self.hi is not None and v > self.hi:
+            raise EnvConfigError(key, v, f"must be <= {self.hi:g}")
+        return float(v)
+
+    def describe(self) -> str:
+        lo = "" if self.lo is None else f"{'>' if self.lo_open else '>='} {self.lo:g}"
+        hi = "" if self.hi is None else f"<= {self.hi:g}"
+        return "number" + (f", {lo}" if lo else "") + (f", {hi}" if hi else "")
+
+
+@dataclass(frozen=True)
+class Integer:
+    """An integer ``>= lo``, made an int."""
+
+    lo: int
+
+    def __call__(self, key: str, v: Any) -> int:
+        if not _is_int(v):
+            raise EnvConfigError(key, v, "must be an integer")
+        if v < self.lo:
+            raise EnvConfigError(key, v, f"must be >= {self.lo}")
+        return int(v)
+
+    def describe(self) -> str:
+        return f"integer >= {self.lo}"
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One of ``values``."""
+
+    values: tuple
+
+    def __call__(self, key: str, v: Any) -> Any:
+        if isinstance(v, (bool, np.bool_)) or v not in self.values:
+            raise EnvConfigError(key, v, "must be " + " or ".join(repr(x) for x in self.values))
+        return v
+
+    def describe(self) -> str:
+        return ", ".join(f"`{x!r}`" for x in self.values)
+
+
+@dataclass(frozen=True)
+class Flag:
+    """True or False."""
+
+    def __call__(self, key: str, v: Any) -> bool:
+        if not isinstance(v, (bool, np.bool_)):
+            raise EnvConfigError(key, v, "must be True or False")
+        return bool(v)
+
+    def describe(self) -> str:
+        return "`True`, `False`"
+
+
+class Custom:
+    """A check written as a function ``(key, value) -> normalised value``, described in words."""
+
+    def __init__(self, check: Callable[[str, Any], Any], description: str):
+        self.check = check
+        self.description = description
+
+    def __call__(self, key: str, v: Any) -> Any:
+        return self.check(key, v)
+
+    def describe(self) -> str:
+        return self.description
+
+
+def _check_track(key: str, v: Any) -> Any:
+    if not (v is None or isinstance(v, (str, os.PathLike, Track))):
+        raise EnvConfigError(key, v, "must be a built-in name, a path to a .toml file, a Track, or 'random:SEED'")
+    return v
+
+
+def _check_obstacles(key: str, v: Any) -> Any:
+    if v is None or isinstance(v, (Mapping, Obstacle)):
+        return v
+    if not isinstance(v, (list, tuple)) or not all(isinstance(ob, (Mapping, Obstacle)) for ob in v):
+        raise EnvConfigError(key, v, "must be a list of tables in the track-file format (x, y or s, offset; "
+                             "length, width, angle)")
+    return v
+
+
+def _check_start(key: str, v: Any) -> Any:
+    if v is None:
+        return v
+    try:
+        parse_start("start", v)
+    except TrackError as err:
+        raise EnvConfigError(key, v, str(err).split(": ", 1)[-1]) from None
+    return v
+
+
+def _check_friction(key: str, v: Any) -> Any:
+    why = "must be a number > 0 or (low, high) with 0 < low <= high"
+    if isinstance(v, (tuple, list)):
+        if not (len(v) == 2 and all(_is_real(x) and math.isfinite(x) for x in v) and 0 < v[0] <= v[1]):
+            raise EnvConfigError(key, v, why)
+        return float(v[0]), float(v[1])
+    if not _is_real(v) or not math.isfinite(v) or v <= 0:
+        raise EnvConfigError(key, v, why)
+    return float(v)
+
+
+def _check_render_size(key: str, v: Any) -> tuple[int, int]:
+    rs = (int(v), int(v)) if _is_int(v) else v
+    if (not isinstance(rs, (tuple, list)) or len(rs) != 2
+            or not all(_is_int(x) and 16 <= x <= 4096 for x in rs)):
+        raise EnvConfigError(key, v, "must be an int or (width, height), each 16..4096 pixels")
+    return int(rs[0]), int(rs[1])
+
+
+def _check_seed_range(key: str, v: Any) -> tuple[int, int]:
+    if (not isinstance(v, (tuple, list)) or len(v) != 2 or not all(isinstance(x, (int, np.integer)) for x in v)
+            or not 0 <= v[0] < v[1]):
+        raise EnvConfigError(key, v, "must be (low, high) integers with 0 <= low < high")
+    return int(v[0]), int(v[1])
+
+
+def setting(default: Any, check, doc: str):
+    """A field of :class:`EnvConfig`: its default, its check and its documentation."""
+    return field(default=default, metadata={"check": check, "doc": doc})
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Settings of a drivesim env; every field is a keyword argument of ``gymnasium.make``.
+
+    SI units: metres, seconds; angles in degrees where noted. Each field's meaning and valid
+    values are in its declaration (``markdown_table()`` tables them all).
+    """
+
+    track: Any = setting("oval", Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"`"),
+                         "built-in track name, path to a `.toml` track file, a `drivesim.tracks.Track`, or "
+                         "`\"random:SEED\"`; not accepted by `RandomTrack-v0` (which draws one at every reset)")
+    obstacles: Any = setting(None, Custom(_check_obstacles, "list of tables"),
+                             "extra box obstacles, in the track-file format (`x, y` or `s, offset`; "
+                             "`length, width, angle`)")
+    start: Any = setting(None, Custom(_check_start, "`(x, y, heading)` or `{x, y, heading}`"),
+                         "start pose override: `(x, y, heading_degrees)` or `{\"x\":, \"y\":, \"heading\":}`")
+    friction: Any = setting(1.0, Custom(_check_friction, "number > 0, or `(low, high)`"),
+                            "tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or `(low, high)`: "
+                            "a value drawn uniformly from `self.np_random` at every reset (domain "
+                            "randomisation); the value in use is `info[\"friction\"]`")
+    sensor_noise: float = setting(0.0, Real(0.0), "standard deviation of the Gaussian noise added to each ray "
+                                                  "distance, metres")
+    sensor_dropout: float = setting(0.0, Real(0.0, 1.0), "probability that a ray reads maximum range at a step")
+    num_rays: int = setting(16, Integer(1), "number of range rays")
+    fov: float = setting(240.0, Real(0.0, 360.0, lo_open=True),
+                         "field of view of the rays, degrees, centred on the heading (360 = all round)")
+    ray_range: float = setting(50.0, Real(0.0, lo_open=True),
+                               "ray length, metres (the normalising constant of the ray readings)")
+    max_steps: int = setting(2000, Integer(1), "truncation after this many policy steps")
+    physics_hz: float = setting(60.0, Real(0.0, lo_open=True),
+                                "physics rate (sub-steps per second); a whole multiple of `policy_hz`")
+    policy_hz: float = setting(20.0, Real(0.0, lo_open=True),
+                               "policy (action) rate, steps per second; also the render frame rate")
+    terminate_on_collision: bool = setting(True, Flag(),
+                                           "end the episode when the car touches a wall or obstacle")
+    collision_penalty: float = setting(10.0, Real(), "reward subtracted for each new contact with a wall or "
+                                                     "obstacle")
+    contact_penalty: float = setting(0.0, Real(), "reward subtracted at every step that ends with the car "
+                                                  "touching a wall or obstacle (with `terminate_on_collision="
+                                                  "False`: riding along a wall costs more than one contact)")
+    progress_reward: float = setting(100.0, Real(), "reward for driving one full track length forward (scaled "
+                                                    "per metre of progress)")
+    time_penalty: float = setting(0.0, Real(), "reward subtracted at every step")
+    action_delay: int = setting(0, Integer(0), "actuator delay in policy steps: each action takes effect this "
+                                               "many steps later (zeros before the first ones arrive)")
+    start_noise: float = setting(1.0, Real(0.0), "scale of the random start perturbation drawn at reset: up to "
+                                                 "+-0.5 m sideways and +-3 degrees of heading at 1.0; 0 starts "
+                                                 "exactly at the start pose")
+    render_mode: str | None = setting(None, Choice((None, "rgb_array")), "`None` or `\"rgb_array\"`")
+    render_size: Any = setting(400, Custom(_check_render_size, "int or `(width, height)`, 16..4096"),
+                               "frame size in pixels: an int (square) or `(width, height)`; even numbers suit "
+                               "video")
+    render_view: str = setting("track", Choice(("track", "chase")),
+                               "`\"track\"` (the whole track) or `\"chase\"` (follows the car, heading up)")
+    track_seed_range: Any = setting((0, 1_000_000), Custom(_check_seed_range, "`(low, high)`, 0 <= low < high"),
+                                    "`RandomTrack-v0` only: generator seeds are drawn from `[low, high)`")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            object.__setattr__(self, f.name, f.metadata["check"](f.name, getattr(self, f.name)))
+        ratio = self.physics_hz / self.policy_hz
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise EnvConfigError("physics_hz", self.physics_hz, f"must be a whole multiple of policy_hz={self.policy_hz:g}")
+
+    @classmethod
+    def names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
+    @classmethod
+    def from_kwargs(cls, kwargs: Mapping[str, Any], env_id: str = "drivesim") -> "EnvConfig":
+        """The validated config of ``gymnasium.make``'s keyword arguments; an unknown keyword
+        raises :class:`UnknownSettingError` naming it."""
+        names = cls.names()
+        for key in kwargs:
+            if key not in names:
+                raise UnknownSettingError(key, kwargs[key], "unknown keyword argument",
+                                          f"{env_id}: unknown keyword argument {key!r} (valid: {', '.join(names)})")
+        return cls(**kwargs)
+
+
+def _default_text(f) -> str:
+    value = f.default if f.default is not MISSING else None
+    return f"`{value!r}`"
+
+
+def markdown_table() -> str:
+    """Every setting as a Markdown table: keyword, default, valid values, meaning."""
+    rows = ["| keyword | default | valid values | meaning |", "|---|---|---|---|"]
+    for f in fields(EnvConfig):
+        rows.append(f"| `{f.name}` | {_default_text(f)} | {f.metadata['check'].describe()} | {f.metadata['doc']} |")
+    return "\n".join(rows) + "\n"
+
+
+if __name__ == "__main__":  # python -m drivesim.config: print the table (for the docs)
+    print(markdown_table(), end="")

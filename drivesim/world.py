@@ -1,0 +1,201 @@
+"""The static world of a drivesim env: the track with its settings applied, the walls and
+obstacles as pymunk shapes, the query-only copy that rays are cast in, and the contact count.
+
+- :func:`resolve_track`: the track an env drives (its ``track`` setting loaded, or a given
+  one), with the ``obstacles`` and ``start`` settings applied and checked; errors name the key.
+- :class:`World`: built once per track (at every reset for ``RandomTrack-v0``). ``space`` is
+  the physics space (walls and obstacles as static shapes, the cars added by the env);
+  ``ray_space`` a query-only copy indexed by a spatial hash (see :mod:`drivesim.sensors`);
+  ``contacts`` counts the cars' contacts with walls and obstacles.
+
+The walls are segments of radius :data:`WALL_RADIUS` whose inner surface lies exactly on the
+track edge, simplified to within 2 cm; with pymunk's cffi binding (:mod:`drivesim.chipmunk`)
+the shapes are configured by direct Chipmunk calls, and the query copy holds bare Chipmunk
+shapes (no Python objects: a tenth of the cost to build), freed with it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from typing import Any
+
+import numpy as np
+import pymunk
+
+from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC
+from .chipmunk import AVAILABLE as _RAW, ffi as _ffi, lib as _lib
+from .config import EnvConfig, EnvConfigError
+from .tracks import Track, TrackError, check_start, load_track, parse_obstacles, parse_start, simplify_closed
+
+__all__ = ["World", "QuerySpace", "Contacts", "WALL_RADIUS", "TrackSettingError", "resolve_track"]
+
+#: wall segments are this thick (their inner surface lies exactly on the track edge), metres
+WALL_RADIUS = 0.5
+
+
+class TrackSettingError(EnvConfigError, TrackError):
+    """A ``track``, ``obstacles`` or ``start`` setting that does not make a valid track (also
+    a :class:`drivesim.TrackError`); the message is the track check's own."""
+
+
+def resolve_track(config: EnvConfig, track: Track | None = None) -> Track:
+    """The track that an env with ``config`` drives: ``track`` if given (a generated one),
+    else ``config.track`` loaded (``"oval"`` when None); with ``config.obstacles`` added and
+    ``config.start`` set, both checked against the track. Raises :class:`TrackSettingError`
+    naming the setting."""
+    if track is None:
+        with _naming(config, "track"):
+            track = load_track(config.track if config.track is not None else "oval")
+    extra = []
+    if config.obstacles:
+        with _naming(config, "obstacles"):
+            extra = parse_obstacles(config.obstacles, track, "obstacles (env keyword)")
+        track = track.with_obstacles(extra)
+    if config.start is not None:
+        with _naming(config, "start"):
+            track = dataclasses.replace(track)
+            track.start = parse_start("start (env keyword)", config.start)
+    if config.start is not None or extra:
+        src = "start (env keyword)" if config.start is not None else "obstacles (env keyword)"
+        try:
+            check_start(src, track)
+        except TrackError as err:  # the pose is off the track, or an obstacle stands on it
+            key = "obstacles" if str(err).startswith(f"{src}: obstacles[") else "start"
+            raise TrackSettingError(key, getattr(config, key), str(err).split(": ", 1)[-1], str(err)) from None
+    return track
+
+
+@contextlib.contextmanager
+def _naming(config: EnvConfig, key: str):
+    """Re-raise a TrackError as a TrackSettingError naming ``key`` (the message unchanged)."""
+    try:
+        yield
+    except TrackError as err:
+        raise TrackSettingError(key, getattr(config, key), str(err).split(": ", 1)[-1], str(err)) from None
+
+
+class Contacts:
+    """The car's contacts with walls and obstacles, counted by the physics space's collision
+    callbacks: ``touching`` (shapes touched now) and ``new`` (contacts begun since the env last
+    cleared it: a collision is the car going from touching nothing to touching something).
+
+    One car today; with several cars, one of these per car, found from the arbiter's car shape.
+    """
+
+    __slots__ = ("touching", "new")
+
+    def __init__(self) -> None:
+        self.touching = 0
+        self.new = 0
+
+    def begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        if self.touching == 0:
+            self.new += 1
+        self.touching += 1
+
+    def separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
+        if self.touching > 0:
+            self.touching -= 1
+
+
+class QuerySpace:
+    """A pymunk space holding static copies of the walls and obstacles, for ray queries only
+    (nothing is ever stepped in it). With pymunk's cffi binding the shapes are plain Chipmunk
+    shapes (no Python objects: a tenth of the cost to build), freed with this object."""
+
+    def __init__(self, segments, radius, polys, cell, count):
+        self.space = space = pymunk.Space()
+        space.use_spatial_hash(cell, count)
+        self._raw = []
+        if _RAW:
+            cs = space._space
+            body = space.static_body._body
+            cw = _ffi.new("cpShapeFilter *", (0, CAT_WALL, 0xFFFFFFFF))[0]
+            co = _ffi.new("cpShapeFilter *", (0, CAT_OBSTACLE, 0xFFFFFFFF))[0]
+            for a, b in segments:
+                sh = _lib.cpSegmentShapeNew(body, a, b, radius)
+                _lib.cpShapeSetFilter(sh, cw)
+                _lib.cpSpaceAddShape(cs, sh)
+                self._raw.append(sh)
+            for corners in polys:
+                sh = _lib.cpPolyShapeNewRaw(body, len(corners), corners, 0.0)
+                _lib.cpShapeSetFilter(sh, co)
+                _lib.cpSpaceAddShape(cs, sh)
+                self._raw.append(sh)
+        else:  # pragma: no cover
+            rb = space.static_body
+            shapes = [pymunk.Segment(rb, a, b, radius) for a, b in segments] + [pymunk.Poly(rb, c) for c in polys]
+            for k, sh in enumerate(shapes):
+                sh.filter = pymunk.ShapeFilter(categories=CAT_WALL if k < len(segments) else CAT_OBSTACLE)
+            space.add(*shapes)
+            self._shapes = shapes
+
+    def __del__(self):
+        try:
+            for sh in self._raw:
+                if _lib.cpShapeGetSpace(sh) != _ffi.NULL:
+                    _lib.cpSpaceRemoveShape(_lib.cpShapeGetSpace(sh), sh)
+                _lib.cpShapeFree(sh)
+            self._raw = []
+        except Exception:  # pragma: no cover (interpreter shutdown)
+            pass
+
+
+class World:
+    """The static world on ``track`` (already resolved: see :func:`resolve_track`).
+
+    Attributes: ``track``, ``obstacles`` (every box, the track file's and the settings'),
+    ``space`` (physics), ``ray_space`` (:class:`QuerySpace`), ``contacts``
+    (:class:`Contacts`), ``bounds`` (the track's extent plus 10 m: beyond is "lost") and
+    ``corridor`` (how far from the centreline a car may be before it has left the track).
+    """
+
+    def __init__(self, track: Track):
+        self.track = track
+        self.obstacles = list(track.obstacles)
+        space = pymunk.Space()
+        space.iterations = 10
+        static = space.static_body
+        left, right = track.edges(track.half_width + WALL_RADIUS)
+        left, right = simplify_closed(left, 0.02), simplify_closed(right, 0.02)
+        segments = []
+        for edge in (left, right):
+            nxt = np.roll(edge, -1, axis=0)
+            for a, b in zip(edge.tolist(), nxt.tolist()):
+                segments.append((tuple(a), tuple(b)))
+        polys = [[tuple(p) for p in ob.corners().tolist()] for ob in self.obstacles]
+        shapes = [pymunk.Segment(static, a, b, WALL_RADIUS) for a, b in segments]
+        shapes += [pymunk.Poly(static, corners) for corners in polys]
+        _configure_static(shapes, len(segments))
+        space.add(*shapes)
+        # rays are cast in a query-only copy of the static world, indexed by a spatial hash
+        # (see drivesim.sensors); the physics space keeps its bounding-box tree (cheap steps)
+        self.ray_space = QuerySpace(segments, WALL_RADIUS, polys, 4.0, max(1000, 4 * len(shapes)))
+        self.contacts = Contacts()
+        space.on_collision(COLL_CAR, COLL_STATIC, begin=self.contacts.begin, separate=self.contacts.separate)
+        self.space = space
+        self.bounds = track.bounds(margin=10.0)
+        self.corridor = track.half_width + 2.0
+
+
+def _configure_static(shapes: list, n_walls: int) -> None:
+    """Friction 0.5, elasticity 0.2, the static collision type, and the wall filter for the first
+    ``n_walls`` shapes (the obstacle filter for the rest)."""
+    if _RAW:  # the same settings as the properties below, without their Python overhead
+        cw = _ffi.new("cpShapeFilter *", (0, CAT_WALL, 0xFFFFFFFF))[0]
+        co = _ffi.new("cpShapeFilter *", (0, CAT_OBSTACLE, 0xFFFFFFFF))[0]
+        for k, sh in enumerate(shapes):
+            cs = sh._shape
+            _lib.cpShapeSetFriction(cs, 0.5)
+            _lib.cpShapeSetElasticity(cs, 0.2)
+            _lib.cpShapeSetCollisionType(cs, COLL_STATIC)
+            _lib.cpShapeSetFilter(cs, cw if k < n_walls else co)
+    else:  # pragma: no cover
+        wall_filter = pymunk.ShapeFilter(categories=CAT_WALL)
+        ob_filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE)
+        for k, sh in enumerate(shapes):
+            sh.friction = 0.5
+            sh.elasticity = 0.2
+            sh.collision_type = COLL_STATIC
+            sh.filter = wall_filter if k < n_walls else ob_filter
