@@ -14,12 +14,11 @@ Public API: :class:`DriveEnv`, :class:`RandomTrackEnv`, :class:`EnvConfig` (and 
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
-
 from . import tracks, video
 from .driver import ReferenceDriver
 from .config import EnvConfig, EnvConfigError
 from .env import DriveEnv, RandomTrackEnv
+from .registration import check_env_kwargs, fixed_track_env, is_drivesim_env, register_envs
 from .tracks import Track, TrackError, generate_track, list_tracks, load_track
 
 __all__ = [
@@ -35,11 +34,11 @@ __all__ = [
     "load_track",
     "list_tracks",
     "generate_track",
+    "check_env_kwargs",
+    "fixed_track_env",
+    "is_drivesim_env",
 ]
 
 __version__ = "0.1.0"
 
-for _id, _entry in (("drivesim/Track-v0", "drivesim.env:DriveEnv"),
-                    ("drivesim/RandomTrack-v0", "drivesim.env:RandomTrackEnv")):
-    if _id not in registry:
-        register(id=_id, entry_point=_entry, disable_env_checker=False)
+register_envs()

@@ -105,7 +105,17 @@ class DriveEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    _random_track = False
+    #: True for an env that generates a new track at every reset (no ``track`` setting)
+    random_track = False
+
+    @classmethod
+    def check_settings(cls, kwargs: dict[str, Any]) -> EnvConfig:
+        """The validated config of these keyword arguments, checked as the constructor checks
+        them (a fixed track loaded, the obstacles and start placed) without building the world."""
+        cfg = EnvConfig.from_kwargs(kwargs)
+        if not cls.random_track:
+            resolve_track(cfg)
+        return cfg
 
     def __init__(self, **kwargs: Any):
         self.config = cfg = EnvConfig.from_kwargs(kwargs)
@@ -131,7 +141,7 @@ class DriveEnv(gym.Env):
         self.last_rays: list[float] | None = None  # the last observation's rays, fractions of ray_range
         self._needs_reset = True
         self._has_reset = False
-        if not self._random_track:
+        if not self.random_track:
             self._build_world(resolve_track(cfg))
 
     # -- world and cars ------------------------------------------------------------------
@@ -185,7 +195,7 @@ class DriveEnv(gym.Env):
     # -- gym API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if self._random_track:
+        if self.random_track:
             lo, hi = self.config.track_seed_range
             self.track_seed = int(self.np_random.integers(lo, hi))
             self._build_world(resolve_track(self.config, generate_track(self.track_seed)))
@@ -389,13 +399,18 @@ class RandomTrackEnv(DriveEnv):
     ``track="random:SEED"`` and SEED >= 1_000_000). The current seed is ``env.track_seed``.
     """
 
-    _random_track = True
+    random_track = True
 
-    def __init__(self, **kwargs: Any):
+    @classmethod
+    def check_settings(cls, kwargs: dict[str, Any]) -> EnvConfig:
         if "track" in kwargs:
-            raise UnknownSettingError("track", kwargs["track"], "not accepted",
+            raise UnknownSettingError("track", kwargs["track"], "not accepted (a new track is generated at every reset)",
                                       "drivesim/RandomTrack-v0: 'track' is not accepted (a new track is generated at "
                                       "every reset); use drivesim/Track-v0 with track='random:SEED' for a fixed one")
+        return super().check_settings(kwargs)
+
+    def __init__(self, **kwargs: Any):
+        self.check_settings(kwargs)
         super().__init__(**kwargs)
         self.track_seed = None
         lo, hi = self.config.track_seed_range

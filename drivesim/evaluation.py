@@ -24,7 +24,7 @@ from typing import Any, Callable, Iterable, Sequence
 import gymnasium as gym
 import numpy as np
 
-from .env import DriveEnv
+from .registration import is_drivesim_env
 
 Policy = Callable[[np.ndarray], Any]
 DriverFactory = Callable[[gym.Env], Policy]
@@ -116,15 +116,6 @@ def lap_trial(env: gym.Env, policy: Policy, seed: int = 0) -> LapTrial:
         episode_return=ep.episode_return,
         steps=ep.steps,
     )
-
-
-def is_drivesim_env(env_id: str) -> bool:
-    """True for ids whose env is a drivesim DriveEnv (``drivesim/...`` or ``drivesim:drivesim/...``)."""
-    try:
-        creator = gym.envs.registration.load_env_creator(gym.spec(env_id.split(":", 1)[-1]).entry_point)
-    except gym.error.Error:
-        return False
-    return isinstance(creator, type) and issubclass(creator, DriveEnv)
 
 
 def lap_trials(make_driver: DriverFactory, tracks: Iterable[str], seed: int = 0,

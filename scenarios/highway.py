@@ -26,6 +26,8 @@ off screen unless ``render_mode="human"``; stepping never renders.
 from __future__ import annotations
 
 import copy
+import difflib
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any
@@ -95,6 +97,61 @@ HIGHWAY_SCENARIOS: dict[str, HighwayScenario] = {
         ),
     ]
 }
+
+
+#: the keyword arguments of ``scenario/NAME-v0`` besides ``render_mode``
+HIGHWAY_KWARGS = ("config", "lidar_cells", "lidar_range")
+
+
+class HighwaySettingError(ValueError):
+    """A bad keyword argument of a highway-env scenario; ``key`` names it (``config.NAME`` for a
+    key of highway-env's config), ``problem`` says what is wrong."""
+
+    def __init__(self, scenario: str, key: str, problem: str):
+        self.scenario = scenario
+        self.key = key
+        self.problem = problem
+        super().__init__(f"scenario/{scenario}-v0: {key}: {problem}")
+
+
+def config_keys(scenario: str) -> list[str]:
+    """The keys of highway-env's config for ``scenario`` (its env class's ``default_config()``)."""
+    from gymnasium.envs.registration import load_env_creator
+
+    return sorted(load_env_creator(HIGHWAY_SCENARIOS[scenario].entry_point).default_config())
+
+
+def check_highway_settings(scenario: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Validate the keyword arguments of ``scenario/NAME-v0`` (``config``, ``lidar_cells``,
+    ``lidar_range``): every key of ``config`` must be one of highway-env's for that env.
+    Returns them with ``lidar_range`` as a float; raises :class:`HighwaySettingError`."""
+    if scenario not in HIGHWAY_SCENARIOS:
+        raise HighwaySettingError(scenario, "id", "unknown highway-env scenario; known: "
+                                  + ", ".join(gym_id(n) for n in HIGHWAY_SCENARIOS))
+    out = dict(kwargs)
+    for key, value in kwargs.items():
+        if key not in HIGHWAY_KWARGS:
+            raise HighwaySettingError(scenario, key, f"unknown keyword argument (known: {', '.join(HIGHWAY_KWARGS)})")
+    config = kwargs.get("config")
+    if config is not None:
+        if not isinstance(config, dict):
+            raise HighwaySettingError(scenario, "config", f"expected a table (highway-env's config), got {config!r}")
+        known = config_keys(scenario)
+        for key in config:
+            if key not in known:
+                close = difflib.get_close_matches(str(key), known, n=1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                raise HighwaySettingError(scenario, f"config.{key}", f"not a key of highway-env's config{hint}; "
+                                          f"known: {', '.join(known)}")
+    cells = kwargs.get("lidar_cells", LIDAR_CELLS)
+    if not isinstance(cells, int) or isinstance(cells, bool) or cells < 1:
+        raise HighwaySettingError(scenario, "lidar_cells", f"expected a positive integer, got {cells!r}")
+    rng = kwargs.get("lidar_range", LIDAR_RANGE)
+    if not isinstance(rng, (int, float)) or isinstance(rng, bool) or not math.isfinite(rng) or rng <= 0:
+        raise HighwaySettingError(scenario, "lidar_range", f"expected a positive number, got {rng!r}")
+    if "lidar_range" in kwargs:
+        out["lidar_range"] = float(rng)
+    return out
 
 
 def gym_id(name: str) -> str:
@@ -250,6 +307,7 @@ def make_highway_env(scenario: str, config: dict | None = None, render_mode: str
     import highway_env  # noqa: F401  (registers highway-env's own ids)
     from gymnasium.envs.registration import load_env_creator
 
+    check_highway_settings(scenario, {"config": config, "lidar_cells": lidar_cells, "lidar_range": lidar_range})
     spec = HIGHWAY_SCENARIOS[scenario]
     cfg = copy.deepcopy(spec.config)
     cfg["action"] = _continuous()

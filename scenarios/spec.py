@@ -10,14 +10,15 @@ A scenario file (``scenarios/builtin/*.toml`` for the built-in ones)::
     stop_after_laps = 1                  # end a run once this many laps are done (default: criteria.min_laps)
     max_steps = 3000                     # the runner's own cap on a run's steps
 
-    [env]                                # everything but `id` is a keyword argument of the env
+    [env]                                # everything but `id` is a keyword argument of the env: a field
+                                         # of drivesim.EnvConfig, checked by it (the README's keyword table)
     id = "drivesim/Track-v0"             # a Gymnasium id (default drivesim/Track-v0)
     track = "oval"                       # built-in name, a .toml path (relative to this file) or "random:SEED"
     friction = 1.0                       # or [low, high]: a grip drawn at each reset
     sensor_noise = 0.0
     sensor_dropout = 0.0
     max_steps = 3000
-    obstacles = [{x = 10.0, y = 2.0, w = 1.0, h = 1.0}]
+    obstacles = [{s = 60.0, offset = 3.0, length = 1.0, width = 1.0}]
     start = {x = 0.0, y = 0.0, heading = 0.0}
 
     [criteria]                           # every run must meet every criterion
@@ -34,7 +35,8 @@ A scenario file (``scenarios/builtin/*.toml`` for the built-in ones)::
     lap_time = {abs = 0.2, rel = 0.02}
 
 A highway-env scenario uses ``[env] id = "scenario/highway-v0"`` and ``config = {...}``
-(highway-env's config, merged over the registry's).
+(highway-env's config, merged over the registry's; its keys are checked by
+:func:`scenarios.highway.check_highway_settings`), ``lidar_cells`` and ``lidar_range``.
 
 Why ``xfail`` and not a list of drivers expected to pass: a run that misses its criteria
 fails for *every* driver unless that driver is listed in ``xfail``, so a worse policy (the
@@ -106,33 +108,6 @@ CRITERIA: dict[str, tuple[str, str, str]] = {
 SCENARIO_FIELDS = {"name", "description", "seeds", "xfail", "tags", "stop_after_laps", "max_steps",
                    "env", "criteria", "tolerances"}
 SUITE_FIELDS = {"name", "description", "scenarios", "baseline", "check_hash", "tolerances", "seeds"}
-
-# drivesim/Track-v0's keyword arguments (docs/architecture.md) -> validator kind
-DRIVESIM_KWARGS: dict[str, str] = {
-    "track": "track",
-    "obstacles": "list",
-    "start": "any",
-    "friction": "friction",
-    "sensor_noise": "nonneg",
-    "sensor_dropout": "probability",
-    "num_rays": "posint",
-    "fov": "angle",
-    "ray_range": "positive",
-    "max_steps": "posint",
-    "physics_hz": "positive",
-    "policy_hz": "positive",
-    "terminate_on_collision": "bool",
-    "render_mode": "str",
-    "render_size": "any",
-    "render_view": "str",
-    "track_seed_range": "any",
-    "collision_penalty": "number",
-    "progress_reward": "number",
-    "time_penalty": "number",
-    "start_noise": "nonneg",
-    "action_delay": "int",
-}
-
 
 class ScenarioError(ValueError):
     """A scenario or suite file (or name) is invalid. The message names the file, the field
@@ -230,32 +205,9 @@ def _check_kind(src, fname: str, value: Any, kind: str) -> Any:
         if not _is_number(value) or value < 0:
             raise bad("a non-negative number")
         value = float(value)
-    elif kind == "probability":
-        if not _is_number(value) or not 0 <= value <= 1:
-            raise bad("a probability between 0 and 1")
-        value = float(value)
-    elif kind == "angle":
-        if not _is_number(value) or not 0 < value <= 360:
-            raise bad("an angle in degrees, 0 < fov <= 360")
-        value = float(value)
-    elif kind == "friction":
-        if isinstance(value, list):
-            if not (len(value) == 2 and all(_is_number(v) for v in value) and 0 < value[0] <= value[1]):
-                raise bad("a positive number, or [low, high] with 0 < low <= high (drawn at each reset)")
-            value = [float(v) for v in value]
-        elif not _is_number(value) or value <= 0:
-            raise bad("a positive number, or [low, high] with 0 < low <= high (drawn at each reset)")
-        else:
-            value = float(value)
     elif kind == "bool":
         if not isinstance(value, bool):
             raise bad("true or false")
-    elif kind == "str":
-        if not isinstance(value, str):
-            raise bad("a string")
-    elif kind == "list":
-        if not isinstance(value, list):
-            raise bad("a list")
     return value
 
 
@@ -293,55 +245,27 @@ def _read_toml(path: Path) -> dict:
         raise ScenarioError(path, None, f"invalid TOML: {err}") from None
 
 
-def _drivesim_kwarg_names() -> set[str]:
-    """The documented kwargs, plus every field of the installed drivesim's ``EnvConfig``."""
-    names = set(DRIVESIM_KWARGS)
+def _check_drivesim_settings(src: Path, env_id: str, kwargs: dict) -> None:
+    """Validate the ``[env]`` table with drivesim's own checks (:func:`drivesim.check_env_kwargs`:
+    the settings, the track, the obstacles and the start), reported as ``env.<key>`` of this file."""
+    from drivesim import check_env_kwargs
+    from drivesim.config import EnvConfig, EnvConfigError, UnknownSettingError
+
     try:
-        import dataclasses
-
-        from drivesim import EnvConfig
-
-        names |= {f.name for f in dataclasses.fields(EnvConfig)}
-    except Exception:  # drivesim missing or different: the documented names only
-        pass
-    return names
-
-
-def _check_drivesim_world(src: Path, kwargs: dict) -> None:
-    """Load the track and place the obstacles and start with drivesim itself, so that a bad
-    track name or obstacle is reported with this scenario file's name and field."""
-    try:
-        from drivesim import tracks as dtracks
-    except Exception:
-        return
-    track_spec = kwargs.get("track")
-    if track_spec is None:
-        return
-    try:
-        track = dtracks.load_track(track_spec)
-    except dtracks.TrackError as err:
-        raise ScenarioError(src, "env.track", str(err)) from None
-    if kwargs.get("obstacles"):
-        try:
-            dtracks.parse_obstacles(kwargs["obstacles"], track, "obstacles")
-        except dtracks.TrackError as err:
-            raise ScenarioError(src, "env.obstacles", str(err)) from None
-    start = kwargs.get("start")
-    if start is not None:
-        ok = (isinstance(start, dict) and {"x", "y"} <= set(start) <= {"x", "y", "heading"}
-              and all(_is_number(v) for v in start.values())) or \
-             (isinstance(start, list) and len(start) == 3 and all(_is_number(v) for v in start))
-        if not ok:
-            raise ScenarioError(src, "env.start", f"expected {{x = ..., y = ..., heading = degrees}} or "
-                                f"[x, y, heading_degrees], got {start!r}")
+        check_env_kwargs(env_id, kwargs)
+    except UnknownSettingError as err:
+        if err.key == "track":  # RandomTrack-v0: no track
+            raise ScenarioError(src, "env.track", f"{env_id} does not take a track: {err.problem}") from None
+        raise _unknown(src, "env.", err.key, EnvConfig.names()) from None
+    except EnvConfigError as err:
+        raise ScenarioError(src, f"env.{err.key}", err.problem) from None
+    except ValueError as err:  # not a drivesim env id
+        raise ScenarioError(src, "env.id", str(err)) from None
 
 
 def _resolve_track(src: Path, value: str) -> str:
     """A track path is relative to the scenario file; names and ``random:SEED`` are kept."""
     if value.startswith("random:"):
-        seed = value[len("random:"):]
-        if not seed.isdigit():
-            raise ScenarioError(src, "env.track", f"expected 'random:SEED' with an integer SEED, got {value!r}")
         return value
     if value.endswith(".toml") or "/" in value or "\\" in value:
         p = Path(value)
@@ -405,38 +329,21 @@ def parse_scenario(data: dict, source: str | Path) -> Scenario:
     bare_id = env_id.split(":")[-1]
     kwargs: dict[str, Any] = {}
     if bare_id.startswith("drivesim/"):
-        known = _drivesim_kwarg_names()
-        for key, value in env.items():
-            if key not in known:
-                raise _unknown(src, "env.", key, known)
-            kind = DRIVESIM_KWARGS.get(key, "any")
-            if kind == "track":
-                if not isinstance(value, str):
-                    raise ScenarioError(src, "env.track", f"expected a track name, a .toml path or 'random:SEED', got {value!r}")
-                value = _resolve_track(src, value)
-            else:
-                value = _check_kind(src, f"env.{key}", value, kind)
-            kwargs[key] = value
+        kwargs = dict(env)
+        if isinstance(kwargs.get("track"), str):
+            kwargs["track"] = _resolve_track(src, kwargs["track"])
         if bare_id == DEFAULT_ENV_ID and "track" not in kwargs:
             raise ScenarioError(src, "env.track", "missing: which track to drive (a name, a .toml path or 'random:SEED')")
-        _check_drivesim_world(src, kwargs)
+        _check_drivesim_settings(src, env_id, kwargs)
     elif bare_id.startswith("scenario/"):
-        from scenarios.highway import HIGHWAY_SCENARIOS
+        from scenarios.highway import HighwaySettingError, check_highway_settings
 
-        hw = bare_id[len("scenario/"):].rsplit("-v", 1)[0]
-        if hw not in HIGHWAY_SCENARIOS:
-            raise ScenarioError(src, "env.id", f"unknown highway-env scenario {env_id!r}; known: "
-                                + ", ".join(f"scenario/{n}-v0" for n in HIGHWAY_SCENARIOS))
-        for key, value in env.items():
-            if key not in ("config", "lidar_cells", "lidar_range"):
-                raise _unknown(src, "env.", key, ("config", "lidar_cells", "lidar_range"))
-            if key == "config" and not isinstance(value, dict):
-                raise ScenarioError(src, "env.config", f"expected a table (highway-env's config), got {value!r}")
-            if key == "lidar_cells":
-                _check_kind(src, "env.lidar_cells", value, "posint")
-            if key == "lidar_range":
-                value = _check_kind(src, "env.lidar_range", value, "positive")
-            kwargs[key] = value
+        try:
+            kwargs = check_highway_settings(bare_id[len("scenario/"):].rsplit("-v", 1)[0], env)
+        except HighwaySettingError as err:
+            if err.key == "id":
+                raise ScenarioError(src, "env.id", f"{env_id!r}: {err.problem}") from None
+            raise ScenarioError(src, f"env.{err.key}", err.problem) from None
     else:
         kwargs = env  # someone else's env: passed through unchecked
 

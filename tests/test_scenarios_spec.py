@@ -68,9 +68,9 @@ def test_good_file_loads(tmp_path):
          "tolerances.lap_time.abs", "non-negative"),
         ('description = "x"\n', "env", "missing"),
         ('description = "x"\n[env]\nid = "scenario/nowhere-v0"\n', "env.id", "unknown highway-env scenario"),
-        ('description = "x"\n[env]\ntrack = "oval"\nfriction = -0.5\n', "env.friction", "positive number"),
+        ('description = "x"\n[env]\ntrack = "oval"\nfriction = -0.5\n', "env.friction", "number > 0"),
         ('description = "x"\n[env]\ntrack = "oval"\nfriction = [0.8, 0.4]\n', "env.friction", "low <= high"),
-        ('description = "x"\n[env]\ntrack = "oval"\nsensor_dropout = 1.5\n', "env.sensor_dropout", "probability"),
+        ('description = "x"\n[env]\ntrack = "oval"\nsensor_dropout = 1.5\n', "env.sensor_dropout", "must be <= 1"),
         ('description = "x"\n[env]\ntrack = "oval"\nfrixion = 0.5\n', "env.frixion", "did you mean 'friction'"),
         ('description = "x"\n[env]\ntrack = "no/such/track.toml"\n', "env.track", "not found"),
         ('description = "x"\n[env]\ntrack = "random:abc"\n', "env.track", "random:SEED"),
@@ -143,8 +143,8 @@ def test_listing_prints_every_scenario_with_its_description(capsys):
         ('track = "ovall"', "env.track", "unknown built-in track"),
         ('track = "oval"\nobstacles = [{s = 10.0, offset = 0.0, length = -1.0, width = 1.0}]', "env.obstacles", "length"),
         ('track = "oval"\nobstacles = [{s = 10.0, size = 2.0}]', "env.obstacles", "size"),
-        ('track = "oval"\nstart = {x = 1.0}', "env.start", "expected"),
-        ('track = "oval"\nnum_rays = 0', "env.num_rays", "positive integer"),
+        ('track = "oval"\nstart = {x = 1.0}', "env.start", "missing 'y'"),
+        ('track = "oval"\nnum_rays = 0', "env.num_rays", "must be >= 1"),
     ],
 )
 def test_drivesim_settings_are_checked_with_the_file_named(tmp_path, env_text, field, problem):
