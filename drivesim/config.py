@@ -199,6 +199,12 @@ def _check_friction(key: str, v: Any) -> Any:
     return float(v)
 
 
+def _check_randomize(key: str, v: Any) -> Any:
+    from .randomize import Randomization  # imported here: randomize's errors are this module's
+
+    return Randomization.parse(v)
+
+
 def _check_render_size(key: str, v: Any) -> tuple[int, int]:
     rs = (int(v), int(v)) if _is_int(v) else v
     if (not isinstance(rs, (tuple, list)) or len(rs) != 2
@@ -267,6 +273,12 @@ class EnvConfig:
     start_noise: float = setting(1.0, Real(0.0), "scale of the random start perturbation drawn at reset: up to "
                                                  "+-0.5 m sideways and +-3 degrees of heading at 1.0; 0 starts "
                                                  "exactly at the start pose")
+    randomize: Any = setting("none", Custom(_check_randomize, "`\"none\"`, `\"mild\"`, `\"full\"` or a table of "
+                                                              "ranges"),
+                             "domain randomisation: track width, friction, sensor noise and dropout, actuator "
+                             "delay, obstacles (and traffic) drawn at every reset, reproducibly; `\"none\"` draws "
+                             "nothing; the ranges and what they stand for are in `drivesim.randomize`; what was "
+                             "drawn is `info[\"randomization\"]`")
     render_mode: str | None = setting(None, Choice((None, "rgb_array")), "`None` or `\"rgb_array\"`")
     render_size: Any = setting(400, Custom(_check_render_size, "int or `(width, height)`, 16..4096"),
                                "frame size in pixels: an int (square) or `(width, height)`; even numbers suit "
@@ -279,6 +291,13 @@ class EnvConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             object.__setattr__(self, f.name, f.metadata["check"](f.name, getattr(self, f.name)))
+        given = {f.name for f in fields(self) if getattr(self, f.name) != f.default}
+        clash = sorted(self.randomize.overridden_settings() & given)
+        if clash:
+            key = clash[0]
+            raise EnvConfigError(key, getattr(self, key), f"is drawn at every reset by randomize="
+                                 f"{self.randomize.name!r} as well; give it in one place (e.g. "
+                                 f"randomize={{\"base\": ..., \"{key}\": [low, high]}})")
         ratio = self.physics_hz / self.policy_hz
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise EnvConfigError("physics_hz", self.physics_hz, f"must be a whole multiple of policy_hz={self.policy_hz:g}")

@@ -33,6 +33,7 @@ from gymnasium import spaces
 from .car import Car, CarParams
 from .config import EnvConfig, UnknownSettingError, markdown_table
 from .progress import Progress
+from .randomize import track_key
 from .sensors import RaySensor
 from .tracks import Track, generate_track
 from .world import WALL_RADIUS, World, resolve_track
@@ -139,14 +140,20 @@ class DriveEnv(gym.Env):
         self.collisions = 0
         self.trail: list[tuple[float, float]] = []  # car positions (kept only when rendering)
         self.last_rays: list[float] | None = None  # the last observation's rays, fractions of ray_range
+        self.randomization: dict[str, Any] = {}  # what randomize drew at the last reset (info["randomization"])
+        self._sensor_noise, self._sensor_dropout, self._action_delay = cfg.sensor_noise, cfg.sensor_dropout, cfg.action_delay
         self._needs_reset = True
         self._has_reset = False
         if not self.random_track:
             self._build_world(resolve_track(cfg))
 
     # -- world and cars ------------------------------------------------------------------
-    def _build_world(self, track: Track) -> None:
-        """The static world on ``track`` (with the settings' obstacles and start applied), and its cars."""
+    def _build_world(self, track: Track, randomised: bool = False) -> None:
+        """The static world on ``track`` (with the settings' obstacles and start applied), and its
+        cars; ``randomised``: a world drawn by ``randomize`` from the settings' track, which stays
+        the one later draws start from."""
+        if not randomised:
+            self._base_track = track
         self.world = world = World(track)
         self.track = world.track
         self.obstacles = world.obstacles
@@ -186,11 +193,34 @@ class DriveEnv(gym.Env):
         return x, y, h
 
     def _draw_episode_settings(self) -> None:
-        """Settings drawn anew at every reset, from ``self.np_random``: today the grip when
-        ``friction`` is a range (domain randomisation of further settings goes here)."""
-        fr = self.config.friction
+        """Settings drawn anew at every reset, from ``self.np_random``: the grip when ``friction``
+        is a range, and the world of ``randomize`` (see :mod:`drivesim.randomize`: one draw of
+        ``self.np_random`` seeds a generator with the track's name, so that on a held-out
+        ``random:SEED`` track the draws follow from SEED and the reset seed)."""
+        cfg = self.config
+        fr = cfg.friction
         if isinstance(fr, tuple):
             self.car.set_friction(float(self.np_random.uniform(fr[0], fr[1])))
+        self._sensor_noise, self._sensor_dropout, self._action_delay = cfg.sensor_noise, cfg.sensor_dropout, cfg.action_delay
+        spec = cfg.randomize
+        if not spec.active:
+            self.randomization = {}
+            return
+        base = self._base_track
+        key = int(self.np_random.integers(0, 2**63))
+        drawn = spec.draw(np.random.default_rng([key, track_key(base.name)]), base, traffic=False)  # no traffic cars yet
+        track = drawn.track.with_obstacles(drawn.obstacle_objects()) if drawn.obstacles else drawn.track
+        if track is not self.track:
+            self._build_world(track, randomised=True)
+        if drawn.friction is not None:
+            self.car.set_friction(drawn.friction)
+        if drawn.sensor_noise is not None:
+            self._sensor_noise = drawn.sensor_noise
+        if drawn.sensor_dropout is not None:
+            self._sensor_dropout = drawn.sensor_dropout
+        if drawn.action_delay is not None:
+            self._action_delay = drawn.action_delay
+        self.randomization = drawn.report(spec, base.width)
 
     # -- gym API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -212,7 +242,7 @@ class DriveEnv(gym.Env):
         self._needs_reset = False
         self._has_reset = True
         self.trail = [(x, y)]
-        d = self.config.action_delay
+        d = self._action_delay
         self._delayed = collections.deque([(0.0, 0.0)] * d) if d > 0 else None
         self.last_rays = None
         obs, clearance = self._observe(x, y, h, 0.0, None)
@@ -281,12 +311,13 @@ class DriveEnv(gym.Env):
         cfg = self.config
         rays = self.sensor.cast_fractions(x, y, ang)
         r = cfg.ray_range
-        if cfg.sensor_noise > 0.0 or cfg.sensor_dropout > 0.0:
+        noise, dropout = self._sensor_noise, self._sensor_dropout
+        if noise > 0.0 or dropout > 0.0:
             arr = np.asarray(rays)
-            if cfg.sensor_noise > 0.0:
-                arr = np.clip(arr + self.np_random.normal(0.0, cfg.sensor_noise / r, arr.shape), 0.0, 1.0)
-            if cfg.sensor_dropout > 0.0:
-                arr = np.where(self.np_random.random(arr.shape) < cfg.sensor_dropout, 1.0, arr)
+            if noise > 0.0:
+                arr = np.clip(arr + self.np_random.normal(0.0, noise / r, arr.shape), 0.0, 1.0)
+            if dropout > 0.0:
+                arr = np.where(self.np_random.random(arr.shape) < dropout, 1.0, arr)
             rays = arr.tolist()
         self.last_rays = rays
         car = self.car
@@ -342,6 +373,7 @@ class DriveEnv(gym.Env):
             "time": round(self.time, 6),
             "track": self.track.name,
             "friction": self.car.friction,
+            "randomization": dict(self.randomization),
         }
 
     # -- rendering ---------------------------------------------------------------------

@@ -1,0 +1,191 @@
+"""Domain randomisation (``randomize=``): presets, tables, reproducible draws, what info reports."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import drivesim
+from drivesim.randomize import PASSING_LANE, PRESETS, Randomization
+
+from test_sim_env import rollout_digest
+
+
+def test_presets_parse_and_none_draws_nothing():
+    assert not Randomization.parse("none").active and not Randomization.parse({}).active
+    mild, full = Randomization.parse("mild"), Randomization.parse("full")
+    assert mild.active and full.active
+    # full is the wider of the two on every key it shares with mild
+    for key in ("width_scale", "friction", "sensor_noise", "sensor_dropout", "action_delay", "obstacles", "traffic"):
+        (mlo, mhi), (flo, fhi) = getattr(mild, key), getattr(full, key)
+        assert flo <= mlo and fhi >= mhi, key
+    custom = Randomization.parse({"base": "mild", "friction": [0.2, 0.4], "obstacles": 3})
+    assert custom.friction == (0.2, 0.4) and custom.obstacles == (3, 3) and custom.sensor_noise == mild.sensor_noise
+    assert Randomization.parse(custom.to_table()) == Randomization.parse({**custom.to_table()})
+
+
+@pytest.mark.parametrize("table, key, words", [
+    ({"fricton": [0.5, 1.0]}, "fricton", "unknown key"),
+    ({"friction": "wet"}, "friction", "must be a number or [low, high]"),
+    ({"friction": [0.5, 1.0, 2.0]}, "friction", "must be a number or [low, high]"),
+    ({"friction": [1.0, 0.5]}, "friction", "low must be <= high"),
+    ({"friction": [0.0, 0.5]}, "friction", "must lie in (0, 2]"),
+    ({"sensor_dropout": [0.0, 1.5]}, "sensor_dropout", "must lie in [0, 1]"),
+    ({"sensor_noise": [-0.1, 0.1]}, "sensor_noise", "must lie in [0, 5]"),
+    ({"action_delay": [0, 1.5]}, "action_delay", "whole numbers"),
+    ({"obstacles": [True, 2]}, "obstacles", "must be a number or [low, high]"),
+    ({"width_scale": [0.5, 1.2]}, "width_scale", "must lie in (0, 1]"),
+    ({"traffic": [0, 100]}, "traffic", "must lie in [0, 32]"),
+    ({"traffic_behaviour": {"reckless": 1.0}}, "traffic_behaviour", "unknown behaviour 'reckless'"),
+    ({"traffic_behaviour": {"calm": 0, "aggressive": 0}}, "traffic_behaviour", "must not all be 0"),
+    ({"traffic_behaviour": {"calm": -1}}, "traffic_behaviour", "must be a number >= 0"),
+    ({"base": "wild"}, "base", "must be one of"),
+])
+def test_bad_tables_are_refused_naming_the_key(table, key, words):
+    with pytest.raises(ValueError) as err:
+        gym.make("drivesim/RandomTrack-v0", randomize=table)
+    assert f"randomize.{key}" in str(err.value) and words in str(err.value)
+
+
+@pytest.mark.parametrize("value", ["wild", 3, ["mild"]])
+def test_bad_randomize_values_are_refused(value):
+    with pytest.raises(ValueError, match="randomize"):
+        gym.make("drivesim/Track-v0", randomize=value)
+
+
+def test_a_setting_randomised_and_given_as_a_keyword_is_refused():
+    with pytest.raises(ValueError, match="friction") as err:
+        gym.make("drivesim/RandomTrack-v0", friction=0.5, randomize="mild")
+    assert "randomize" in str(err.value)
+    gym.make("drivesim/RandomTrack-v0", friction=0.5, randomize={"sensor_noise": [0.0, 0.2]})  # no overlap: fine
+
+
+def test_none_keeps_every_trajectory():
+    for env_id in ("drivesim/Track-v0", "drivesim/RandomTrack-v0"):
+        plain = rollout_digest(env_id, 3)
+        assert rollout_digest(env_id, 3, randomize="none") == plain
+        assert rollout_digest(env_id, 3, randomize={}) == plain
+        assert rollout_digest(env_id, 3, randomize="mild") != plain
+
+
+def test_none_reproduces_the_stored_scenario_hashes():
+    from scenarios.registry import get_scenario
+    from scenarios.runner import run_scenario
+
+    runs = json.load(open("scenarios/baselines/builtin.reference.json"))["runs"]
+    for name in ("lap-generated", "slalom", "variable-grip"):
+        result = run_scenario(get_scenario(name), 0, "reference", env_overrides={"randomize": "none"})
+        assert result.trajectory_hash == runs[f"{name}/seed=0"]["trajectory_hash"], name
+
+
+def _draws(env_id, seed, resets=1, **kwargs):
+    env = gym.make(env_id, **kwargs)
+    out = [env.reset(seed=seed)[1]["randomization"]]
+    for _ in range(resets - 1):
+        out.append(env.reset()[1]["randomization"])
+    return out
+
+
+def test_same_seed_same_draws_and_trajectory_and_other_seeds_differ():
+    a = _draws("drivesim/RandomTrack-v0", 7, resets=3, randomize="full")
+    assert a == _draws("drivesim/RandomTrack-v0", 7, resets=3, randomize="full")
+    assert a[0] != a[1] != a[2]
+    assert a[0] != _draws("drivesim/RandomTrack-v0", 8, randomize="full")[0]
+    d = rollout_digest("drivesim/RandomTrack-v0", 7, steps=300, randomize="full")
+    assert d == rollout_digest("drivesim/RandomTrack-v0", 7, steps=300, randomize="full")
+
+
+def test_same_draws_and_trajectory_in_another_process():
+    code = textwrap.dedent("""
+        import json, sys
+        sys.path.insert(0, "tests")
+        import gymnasium as gym, drivesim
+        from test_sim_env import rollout_digest
+        env = gym.make("drivesim/RandomTrack-v0", randomize="full")
+        draws = env.reset(seed=11)[1]["randomization"]
+        print(json.dumps([draws, rollout_digest("drivesim/RandomTrack-v0", 11, randomize="full")]))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120)
+    draws, digest = json.loads(out.stdout)
+    assert draws == json.loads(json.dumps(_draws("drivesim/RandomTrack-v0", 11, randomize="full")[0]))
+    assert digest == rollout_digest("drivesim/RandomTrack-v0", 11, randomize="full")
+
+
+def test_info_reports_what_was_drawn_and_the_env_uses_it():
+    env = gym.make("drivesim/RandomTrack-v0", randomize={"base": "full", "obstacles": [3, 5], "action_delay": 2})
+    lows = {k: v[0] for k, v in PRESETS["full"].items() if isinstance(v, tuple)}
+    highs = {k: v[1] for k, v in PRESETS["full"].items() if isinstance(v, tuple)}
+    for seed in range(4):
+        _, info = env.reset(seed=seed)
+        sim = env.unwrapped
+        drawn = info["randomization"]
+        assert drawn["preset"] == "custom"
+        for key in ("friction", "sensor_noise", "sensor_dropout", "width_scale"):
+            assert lows[key] <= drawn[key] <= highs[key], key
+        assert info["friction"] == drawn["friction"] == sim.car.friction
+        assert sim.track.width == pytest.approx(drawn["width"])
+        assert drawn["action_delay"] == 2 and len(sim._delayed) == 2
+        assert 3 <= len(drawn["obstacles"]) <= 5 and len(sim.obstacles) == len(drawn["obstacles"])
+        for ob in drawn["obstacles"]:  # each box on the road with a free lane beside it
+            half = sim.track.half_width
+            far, near = abs(ob["offset"]) + ob["width"] / 2, abs(ob["offset"]) - ob["width"] / 2
+            assert far <= half + 1e-6 and half + near >= PASSING_LANE - 1e-6
+        # the world's conditions stay the same through the episode: the steps report the same draw
+        _, _, _, _, step_info = env.step(np.zeros(2, np.float32))
+        assert step_info["randomization"] == drawn
+
+
+def test_sensor_noise_and_dropout_are_drawn_and_applied():
+    noisy = gym.make("drivesim/Track-v0", randomize={"sensor_noise": 2.0, "sensor_dropout": 0.5})
+    clean = gym.make("drivesim/Track-v0")
+    obs_n, info = noisy.reset(seed=0)
+    obs_c, _ = clean.reset(seed=0)
+    assert info["randomization"]["sensor_noise"] == 2.0 and info["randomization"]["sensor_dropout"] == 0.5
+    assert np.mean(obs_n[:16] == 1.0) > 0.2  # about half the rays drop out
+    assert not np.allclose(obs_n[:16], obs_c[:16])
+
+
+def test_heldout_tracks_draw_per_track_seed_the_same_for_every_driver():
+    """Held-out evaluation on Track-v0 with random:SEED: the draws are a function of SEED and
+    the episode seed, whoever drives and whatever happened before."""
+    def heldout(track, seed=0):
+        return _draws("drivesim/Track-v0", seed, track=track, randomize="full")[0]
+
+    first = heldout("random:1000000")
+    assert first == heldout("random:1000000")
+    assert first != heldout("random:1000001")  # another track, other conditions
+    assert first != heldout("random:1000000", seed=1)
+    # a driver that crashed in an earlier episode does not change the next episode's draw
+    env = gym.make("drivesim/Track-v0", track="random:1000000", randomize="full")
+    env.reset(seed=5)
+    for _ in range(50):
+        if any(env.step(np.array([1.0, 1.0], np.float32))[2:4]):
+            break
+    assert env.reset(seed=0)[1]["randomization"] == first
+
+
+def test_reference_driver_laps_randomised_heldout_tracks():
+    """The presets stand for drivable roads: the reference driver laps them cleanly."""
+    from drivesim.evaluation import heldout_tracks, lap_trials, summary
+
+    results = lap_trials(lambda env: drivesim.ReferenceDriver(env), heldout_tracks(3), randomize="full")
+    assert summary(results)["completion"] == 1.0
+
+
+def test_scenario_files_take_randomize_and_name_a_bad_key(tmp_path):
+    import scenarios
+    from scenarios import ScenarioError, load_scenario
+
+    good = tmp_path / "wet.toml"
+    good.write_text('description = "x"\n[env]\ntrack = "oval"\nrandomize = { base = "mild", friction = [0.5, 0.7] }\n')
+    env = scenarios.make(str(good))
+    assert 0.5 <= env.reset(seed=0)[1]["randomization"]["friction"] <= 0.7
+    bad = tmp_path / "bad.toml"
+    bad.write_text('description = "x"\n[env]\ntrack = "oval"\nrandomize = { fricton = [0.5, 0.7] }\n')
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(bad)
+    assert err.value.field == "env.randomize" and "fricton" in str(err.value)
