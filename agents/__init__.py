@@ -13,7 +13,7 @@ Envs are chosen by Gymnasium id only; this package never imports drivesim or sce
 from .checkpoint import CheckpointError, load_checkpoint
 from .config import ALGORITHMS, ConfigError, make_config, resolve_config
 from .evaluate import Policy, evaluate, load_policy
-from .train import TrainResult, TrainState, resume, train
+from .train import DivergenceError, TrainResult, TrainState, resume, train
 
-__all__ = ["ALGORITHMS", "CheckpointError", "ConfigError", "Policy", "TrainResult", "TrainState", "evaluate",
+__all__ = ["ALGORITHMS", "CheckpointError", "ConfigError", "DivergenceError", "Policy", "TrainResult", "TrainState", "evaluate",
            "load_checkpoint", "load_policy", "make_config", "resolve_config", "resume", "train"]

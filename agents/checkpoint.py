@@ -7,7 +7,7 @@ description of the spaces). Written atomically (temp file + os.replace); loaded 
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,21 @@ REQUIRED = ("format", "version", "algo", "env_id", "env_kwargs", "config", "obse
 
 class CheckpointError(Exception):
     """A checkpoint is missing, corrupt, of another format, or does not match the env."""
+
+
+def non_finite(state: Any, prefix: str = "") -> list[str]:
+    """Dotted names of the tensors in a (nested) state dict holding NaN or infinity."""
+    if isinstance(state, torch.Tensor):
+        return [prefix] if state.is_floating_point() and not bool(torch.isfinite(state).all()) else []
+    if isinstance(state, dict):
+        return [name for k, v in state.items() for name in non_finite(v, f"{prefix}.{k}" if prefix else str(k))]
+    if isinstance(state, (list, tuple)):
+        return [name for i, v in enumerate(state) for name in non_finite(v, f"{prefix}.{i}")]
+    if isinstance(state, np.ndarray) and state.dtype.kind == "f":
+        return [] if np.isfinite(state).all() else [prefix]
+    if isinstance(state, float) and not np.isfinite(state):
+        return [prefix]
+    return []
 
 
 def space_spec(space: gym.Space) -> dict[str, Any]:
@@ -60,11 +75,14 @@ def check_spaces(ckpt: dict[str, Any], observation_space: gym.Space, action_spac
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write atomically: a temporary file beside `path`, fsync, os.replace (a crash leaves the
+    old checkpoint or the new one). The file gets 0666 minus the umask, like any plain open()."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT, "version": VERSION, **payload}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         with os.fdopen(fd, "wb") as fh:
             torch.save(payload, fh)
             fh.flush()
@@ -94,4 +112,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     missing = [k for k in REQUIRED if k not in ckpt]
     if missing:
         raise CheckpointError(f"checkpoint {str(path)!r} is missing {', '.join(missing)}")
+    bad = non_finite(ckpt["agent"])
+    if bad:
+        raise CheckpointError(f"checkpoint {str(path)!r} holds non-finite weights (NaN or infinity) in "
+                              f"{', '.join(bad[:3])}{' ...' if len(bad) > 3 else ''}: the training that wrote it diverged")
     return ckpt

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import random
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -20,13 +22,31 @@ import numpy as np
 import torch
 
 from .algorithms import make_agent
-from .checkpoint import CheckpointError, check_spaces, load_checkpoint, save_checkpoint, space_spec
+from .checkpoint import CheckpointError, check_spaces, load_checkpoint, non_finite, save_checkpoint, space_spec
 from .config import CommonConfig, ConfigError, config_class, make_config, resolve_config, to_dict
 from .evaluate import Policy
 from .rollout import Collector, VectorEnvCollector
 
 METRIC_KEYS = ("step", "episodes", "time", "sps", "policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
                "explained_variance", "lr", "clip_eps", "q", "action_std", "recent_return")
+
+
+LOSS_KEYS = ("policy_loss", "value_loss", "entropy", "approx_kl")
+
+
+class DivergenceError(ConfigError):
+    """Training diverged (a loss or a parameter became NaN or infinite): nothing non-finite is
+    ever saved, so the run's last good checkpoint is kept. Usually a learning rate too high."""
+
+
+def check_finite(agent, metrics: dict[str, float], step: int) -> None:
+    """Raise DivergenceError naming the step and the loss (or the weights) that are not finite."""
+    losses = [f"{k} = {metrics[k]}" for k in LOSS_KEYS if isinstance(metrics.get(k), float) and not math.isfinite(metrics[k])]
+    weights = non_finite(agent.state_dict())
+    if losses or weights:
+        what = ", ".join(losses) if losses else f"non-finite weights in {', '.join(weights[:3])}"
+        raise DivergenceError(f"training diverged by step {step:,}: {what}; nothing non-finite was saved "
+                              "(the last good checkpoint is kept); try a smaller learning rate")
 
 
 @dataclass
@@ -58,6 +78,17 @@ class TrainState:
 
     def policy(self) -> Policy:
         return Policy.from_agent(self.agent, self.env_id, self.env_kwargs)
+
+
+def usable_threads(wanted: int) -> int:
+    """`torch_threads` capped at the cores this process may run on (more threads than cores
+    only makes every thread wait: 1000 made training 100 times slower)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if wanted > cores:
+        warnings.warn(f"config key 'torch_threads': {wanted} exceeds the {cores} cores available; using {cores}",
+                      RuntimeWarning, stacklevel=3)
+        return cores
+    return wanted
 
 
 def seed_everything(seed: int) -> None:
@@ -142,7 +173,7 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
         cfg, _ = resolve_config(algo, env_id, config_file, overrides)
     if not isinstance(cfg, config_class(algo)):
         raise ConfigError(f"config of type {type(cfg).__name__} is not the config of algorithm {algo!r}")
-    torch.set_num_threads(cfg.torch_threads)
+    torch.set_num_threads(usable_threads(cfg.torch_threads))
     out = Path(out_dir) if out_dir is not None else None
     counters = {"steps": 0, "episodes": 0, "updates": 0, "train_seconds": 0.0, "seed": seed}
     if _resume is not None:
@@ -193,6 +224,7 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
     def save(path: Path | None = None) -> Path | None:
         if path is None and out is None:
             return None
+        check_finite(agent, {}, counters["steps"])  # never a NaN checkpoint over a good one
         counters["train_seconds"] = float(base_seconds + t_train)
         return save_checkpoint(path or out / "checkpoint.pt", {
             "algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "config": to_dict(cfg),
@@ -201,12 +233,19 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
         })
 
     base_seconds = float(counters["train_seconds"])
+    diverged = False
     try:
         while not stop:
             t0 = time.perf_counter()
             rollout = col.collect(agent.act, agent.rollout_len)
             counters["steps"] += per_collect
-            metrics = agent.learn(rollout, remaining())
+            try:
+                metrics = agent.learn(rollout, remaining())
+            except RuntimeError as err:  # torch refuses an optimiser step of overflowing size
+                if "overflow" not in str(err):
+                    raise
+                raise DivergenceError(f"training diverged at step {counters['steps']:,}: the optimiser step overflowed "
+                                      f"({err}); nothing was saved; try a smaller learning rate") from None
             counters["updates"] += 1
             t_train += time.perf_counter() - t0
             for ep in rollout.episodes:
@@ -231,6 +270,7 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
                 if recent:
                     row["recent_return"] = float(np.mean(recent))
                 log.metrics(row)
+                check_finite(agent, metrics, counters["steps"])
                 if bar is not None:
                     bar.set_postfix(sps=f"{sps:.0f}", ret=f"{np.mean(recent):.1f}" if recent else "-", refresh=False)
             if target_steps is not None and counters["steps"] >= target_steps:
@@ -243,8 +283,11 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
                                    save_checkpoint=save)
                 if callback(state):
                     stop = True
+    except DivergenceError:
+        diverged = True
+        raise
     finally:
-        ckpt_path = save()
+        ckpt_path = None if diverged else save()
         if bar is not None:
             bar.close()
         log.close()
@@ -259,12 +302,14 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
 
 
 def resume(out_dir: str | Path, *, steps: int | None = None, episodes: int | None = None, progress: bool = True,
-           tensorboard: bool = True) -> TrainResult:
-    """Continue the run in `out_dir` (its checkpoint.pt) for `steps` or `episodes` more."""
+           tensorboard: bool = True, env_id: str | None = None) -> TrainResult:
+    """Continue the run in `out_dir` (its checkpoint.pt) for `steps` or `episodes` more.
+    `env_id` replaces the checkpoint's (e.g. the same id without a ``module:`` prefix, so
+    that no module named in the file is imported)."""
     out = Path(out_dir)
     ckpt = load_checkpoint(out / "checkpoint.pt" if out.is_dir() else out)
     run_dir = out if out.is_dir() else out.parent
-    return train(ckpt["env_id"], ckpt["algo"], seed=int(ckpt["counters"].get("seed", 0)), steps=steps, episodes=episodes,
+    return train(env_id or ckpt["env_id"], ckpt["algo"], seed=int(ckpt["counters"].get("seed", 0)), steps=steps, episodes=episodes,
                  out_dir=run_dir, config=make_config(ckpt["algo"], ckpt["config"]), env_kwargs=ckpt["env_kwargs"],
                  progress=progress, tensorboard=tensorboard, _resume=ckpt)
 
@@ -285,4 +330,4 @@ def _write_config_toml(path: Path, algo: str, env_id: str, env_kwargs: dict, see
     path.write_text("\n".join(lines) + "\n")
 
 
-__all__ = ["train", "resume", "TrainResult", "TrainState", "CheckpointError"]
+__all__ = ["train", "resume", "TrainResult", "TrainState", "CheckpointError", "DivergenceError"]

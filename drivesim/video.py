@@ -16,6 +16,8 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .atomic import temp_path
+
 __all__ = ["VideoWriter", "record_episode"]
 
 
@@ -42,6 +44,10 @@ class VideoWriter:
     for files about 4x larger (~1 MB a minute at 400x400); pass ``preset="veryfast"`` for small files.
     ``writer.codec`` tells what was used (``"libx264"`` or ``"mp4v"``). Use as a context manager
     or call :meth:`close`.
+
+    The frames go to a temporary file beside ``path``, which replaces ``path`` only when
+    :meth:`close` finishes the file: an exception or interrupt inside the ``with`` block
+    (or :meth:`abort`) deletes it, so an existing video is never left truncated or unplayable.
     """
 
     def __init__(self, path: str | os.PathLike, fps: float, codec: str = "libx264", preset: str = "ultrafast",
@@ -56,6 +62,7 @@ class VideoWriter:
         self.frames = 0
         self._gen = None
         self._cv = None
+        self._tmp = os.fspath(temp_path(self.path))
 
     def _open(self, w: int, h: int) -> None:
         self.size = (w, h)
@@ -67,7 +74,7 @@ class VideoWriter:
             if not encoder_works(self.codec_wanted):
                 raise RuntimeError(f"the bundled ffmpeg has no working {self.codec_wanted!r} encoder")
             gen = imageio_ffmpeg.write_frames(
-                self.path, (w, h), fps=self.fps, codec=self.codec_wanted, pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
+                self._tmp, (w, h), fps=self.fps, codec=self.codec_wanted, pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
                 quality=None, macro_block_size=2, ffmpeg_log_level="error",
                 output_params=["-preset", self.preset, "-crf", str(self.crf), "-movflags", "+faststart"])
             gen.send(None)
@@ -78,7 +85,7 @@ class VideoWriter:
 
             warnings.warn(f"drivesim.video: {self.codec_wanted} via imageio-ffmpeg failed ({err}); "
                           "falling back to OpenCV mp4v, which web browsers do not play", RuntimeWarning, stacklevel=3)
-            self._cv = cv2.VideoWriter(self.path, cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
+            self._cv = cv2.VideoWriter(self._tmp, cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (w, h))
             if not self._cv.isOpened():
                 raise RuntimeError(f"drivesim.video: cannot open a video writer for {self.path}") from err
             self.codec = "mp4v"
@@ -104,22 +111,51 @@ class VideoWriter:
             self._cv.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
         self.frames += 1
 
-    def close(self) -> None:
+    def _finish_encoder(self) -> bool:
         opened = self._gen is not None or self._cv is not None
         if self._gen is not None:
-            self._gen.close()
-            self._gen = None
+            gen, self._gen = self._gen, None
+            gen.close()
         if self._cv is not None:
             self._cv.release()
             self._cv = None
-        if opened and self.frames and (not os.path.exists(self.path) or os.path.getsize(self.path) == 0):
-            raise RuntimeError(f"drivesim.video: the encoder wrote nothing to {self.path}")
+        return opened
+
+    def close(self) -> None:
+        """Finish the file and move it to ``path`` (replacing any file there)."""
+        try:
+            opened = self._finish_encoder()
+            if opened and self.frames and (not os.path.exists(self._tmp) or os.path.getsize(self._tmp) == 0):
+                raise RuntimeError(f"drivesim.video: the encoder wrote nothing to {self.path}")
+            if opened:
+                os.replace(self._tmp, self.path)
+        except BaseException:
+            self._remove_tmp()
+            raise
+
+    def abort(self) -> None:
+        """Stop without writing ``path``: the partial temporary file is deleted."""
+        try:
+            self._finish_encoder()
+        except Exception:  # the encoder may have died with the interrupt; the file goes anyway
+            pass
+        finally:
+            self._remove_tmp()
+
+    def _remove_tmp(self) -> None:
+        try:
+            os.unlink(self._tmp)
+        except OSError:
+            pass
 
     def __enter__(self) -> "VideoWriter":
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
 
 
 def record_episode(env, policy: Callable[[Any], Any], path: str | os.PathLike, seed: int | None = None,

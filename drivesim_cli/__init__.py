@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 
 # subcommand name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -28,6 +30,15 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 
 class CLIError(Exception):
     """A user-facing error: printed without a traceback, exit status 2."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every command stops the same way: the ``finally``
+    blocks run, temporary files are removed, a training run saves its checkpoint."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
@@ -53,15 +64,24 @@ def main(argv: list[str] | None = None) -> int:
         parser.parse_args(argv)  # prints help or the unknown-command error
         return 2
     args = parser.parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         result = args.func(args)
     except CLIError as err:
         print(f"drivesim {args.command}: error: {err}", file=sys.stderr)
         return 2
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # `drivesim ... | head`: the reader left, which is no error
         sys.stderr.close()
         return 0
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return int(result or 0)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from drivesim_cli import CLIError
+from drivesim_cli.checks import writable_file
 
 
 # -- drivesim scenarios ---------------------------------------------------------------
@@ -63,7 +64,11 @@ def add_regress_parser(subparsers) -> None:
     p.add_argument("--baseline", metavar="FILE",
                    help="compare with this baseline (default: the suite's, when recorded with the same driver)")
     p.add_argument("--update-baseline", action="store_true",
-                   help="write the measured runs as the new baseline (atomically) instead of comparing")
+                   help="write the measured runs as the new baseline (atomically) instead of comparing; only when every "
+                        "run passed its criteria and the driver is the baseline's (else the file is left as it was)")
+    p.add_argument("--force", action="store_true",
+                   help="with --update-baseline: write it even with failed runs, another driver or entries dropped, "
+                        "printing what it replaces")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML here")
     p.add_argument("--json", metavar="FILE",
                    help="write the full result as JSON here (default: runs/regress/SUITE.DRIVER.json)")
@@ -109,7 +114,7 @@ def run_regress(args) -> int:
     import dataclasses
 
     import scenarios
-    from scenarios.baseline import load_baseline, write_baseline
+    from scenarios.baseline import load_baseline
     from scenarios.report import format_table, write_json, write_junit
     from scenarios.runner import run_suite
 
@@ -128,10 +133,19 @@ def run_regress(args) -> int:
 
     notes = []
     baseline = None
+    old_baseline = None
     baseline_path = args.baseline or suite.baseline
+    if args.force and not args.update_baseline:
+        raise CLIError("--force applies to --update-baseline only")
+    json_path = args.json or str(Path("runs") / "regress" / f"{suite.name}.{dname}.json")
+    writable_file(json_path, "--json")
+    if args.junit:
+        writable_file(args.junit, "--junit")
     if args.update_baseline:
         if not baseline_path:
             raise CLIError(f"--update-baseline: suite {suite.name!r} names no baseline file; give --baseline FILE")
+        writable_file(baseline_path, "--baseline")
+        old_baseline = _old_baseline(baseline_path, dname, args.force)
     elif args.baseline:
         try:
             baseline = load_baseline(args.baseline)
@@ -162,11 +176,8 @@ def run_regress(args) -> int:
     if baseline is not None:
         result.baseline = str(args.baseline or baseline_path)
     result.notes.extend(notes)
-    if args.update_baseline:
-        write_baseline(baseline_path, result)
-        result.notes.append(f"wrote baseline {baseline_path} ({len(result.runs)} runs, driver {dname!r})")
+    refused = args.update_baseline and not _update_baseline(baseline_path, result, old_baseline, args.force)
 
-    json_path = args.json or str(Path("runs") / "regress" / f"{suite.name}.{dname}.json")
     try:
         write_json(json_path, result)
         if args.junit:
@@ -175,4 +186,43 @@ def run_regress(args) -> int:
         raise CLIError(f"cannot write the report: {err}") from None
     print(format_table(result))
     print(f"wrote {json_path}" + (f" and {args.junit}" if args.junit else ""))
-    return 1 if result.failures else 0
+    return 1 if result.failures or refused else 0
+
+
+def _old_baseline(path: str, dname: str, force: bool) -> dict | None:
+    """The baseline an update would replace (None if there is none yet); refuses up front,
+    before the suite runs, to replace another driver's baseline without --force."""
+    import scenarios
+    from scenarios.baseline import load_baseline
+
+    if not Path(path).exists():
+        return None
+    try:
+        old = load_baseline(path)
+    except scenarios.ScenarioError as err:
+        if force:
+            print(f"drivesim regress: --force: replacing an unreadable baseline ({err})", file=sys.stderr)
+            return None
+        raise CLIError(f"{err}; not replacing it (--force replaces it)") from None
+    if old.get("driver") != dname and not force:
+        raise CLIError(f"--update-baseline: {path} was recorded with driver {old.get('driver')!r}, this run uses "
+                       f"{dname!r}; not replacing it (give another --baseline FILE, or --force)")
+    return old
+
+
+def _update_baseline(path: str, result, old: dict | None, force: bool) -> bool:
+    """Write the new baseline if nothing would be lost (or --force); say why not otherwise."""
+    from scenarios.baseline import baseline_dict, describe_replacement, update_problems, write_json_atomic
+
+    problems = update_problems(result, old)
+    if problems and not force:
+        result.notes.append(f"baseline {path} NOT updated (left as it was; --force writes it anyway): " + "; ".join(problems))
+        return False
+    data = baseline_dict(result)
+    if problems:
+        print("drivesim regress: --force: writing the baseline despite: " + "; ".join(problems), file=sys.stderr)
+    if force:
+        print("\n".join(describe_replacement(old, data)), file=sys.stderr)
+    write_json_atomic(path, data, allow_nan=False)
+    result.notes.append(f"wrote baseline {path} ({len(data['runs'])} runs, driver {result.driver!r})")
+    return True

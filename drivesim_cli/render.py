@@ -10,6 +10,8 @@ import argparse
 from typing import Any
 
 from drivesim_cli import CLIError
+from drivesim_cli.checks import checkpoint_env_id, make_env, writable_file
+from drivesim_cli.checks import seed as seed_type
 
 DEFAULT_ENV = "drivesim/Track-v0"
 
@@ -26,35 +28,16 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
     who.add_argument("--driver", choices=["reference", "random"], default=None,
                      help="classical reference driver or random actions (default: reference)")
     who.add_argument("--checkpoint", default=None, metavar="PATH", help="a trained agent's checkpoint, or 'pretrained' (the shipped driver)")
-    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
-    p.add_argument("--out", default="episode.mp4", metavar="FILE.mp4", help="output file (default episode.mp4)")
+    p.add_argument("--seed", type=seed_type, default=0, help="episode seed, >= 0 (default 0)")
+    p.add_argument("--out", default="episode.mp4", metavar="FILE.mp4",
+                   help="output file (default episode.mp4); written beside and renamed when complete, so an existing "
+                        "file is replaced only by a finished video")
     p.add_argument("--max-steps", type=int, default=None, metavar="N", help="stop after N steps")
     p.add_argument("--view", choices=["track", "chase"], default="track", help="camera (default track)")
     p.add_argument("--size", type=int, default=400, metavar="PX", help="frame size in pixels, square (default 400)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
     return p
-
-
-def _make_env(env_id: str, kwargs: dict[str, Any]):
-    import gymnasium as gym
-
-    import drivesim  # noqa: F401  (registers the drivesim ids)
-    from drivesim.tracks import TrackError
-
-    if ":" not in env_id and env_id not in gym.registry:
-        try:  # highway-env's ids (racetrack-v0, ...) are registered when it is imported
-            import highway_env  # noqa: F401
-        except ImportError:
-            pass
-    try:
-        return gym.make(env_id, **kwargs)
-    except TrackError as err:
-        raise CLIError(str(err)) from None
-    except gym.error.Error as err:
-        raise CLIError(f"cannot make env {env_id!r}: {err}") from None
-    except (TypeError, ValueError) as err:
-        raise CLIError(f"cannot make env {env_id!r}: {err}") from None
 
 
 def run(args) -> int:
@@ -65,6 +48,7 @@ def run(args) -> int:
         raise CLIError(f"--size must be 16..4096 pixels, got {args.size}")
     if args.max_steps is not None and args.max_steps < 1:
         raise CLIError(f"--max-steps must be >= 1, got {args.max_steps}")
+    writable_file(out, "--out")
     policy = None
     env_kwargs: dict[str, Any] = {}
     env_id = args.env
@@ -83,8 +67,8 @@ def run(args) -> int:
         except Exception as err:  # CheckpointError and friends: a user-facing problem with the file
             raise CLIError(f"--checkpoint {args.checkpoint!r}: {err}") from None
         if env_id is None:
-            env_id = getattr(policy, "env_id", None)
-            env_kwargs = dict(getattr(policy, "env_kwargs", None) or {})
+            env_id = checkpoint_env_id(policy.env_id, checkpoint)
+            env_kwargs = dict(policy.env_kwargs or {})
     env_id = env_id or DEFAULT_ENV
     is_drivesim = "drivesim/" in env_id
     env_kwargs.pop("render_mode", None)
@@ -100,7 +84,7 @@ def run(args) -> int:
             env_id, env_kwargs = on_track(env_id, env_kwargs, args.track)
     elif args.track is not None:
         raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
-    env = _make_env(env_id, env_kwargs)
+    env = make_env(env_id, env_kwargs)
 
     if policy is None:
         driver = args.driver or "reference"
@@ -119,6 +103,8 @@ def run(args) -> int:
 
     try:
         result = record_episode(env, policy, out, seed=args.seed, progress=not args.no_progress, max_steps=args.max_steps)
+    except ValueError as err:  # e.g. a policy whose action is NaN: the env refuses it; --out is untouched
+        raise CLIError(f"the episode stopped: {err} ({out} was not written)") from None
     finally:
         env.close()
     info = result["info"]

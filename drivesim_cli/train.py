@@ -8,33 +8,10 @@ import sys
 from pathlib import Path
 
 from drivesim_cli import CLIError
+from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir, writable_file
+from drivesim_cli.checks import seed as seed_type
 
 ALGOS = ("ac", "hybrid-online", "hybrid", "ppo")
-
-
-def _register_envs() -> None:
-    """Import the packages that register Gymnasium ids, if they are importable."""
-    for name in ("drivesim", "scenarios"):
-        try:
-            __import__(name)
-        except ImportError:
-            pass
-
-
-def _check_env(env_id: str) -> None:
-    import gymnasium as gym
-
-    if ":" in env_id:  # "module:ns/Name-v0": gymnasium imports the module itself
-        module = env_id.split(":", 1)[0]
-        try:
-            __import__(module)
-        except ImportError as err:
-            raise CLIError(f"unknown env {env_id!r}: cannot import module {module!r} ({err})") from None
-        env_id = env_id.split(":", 1)[1]
-    if env_id not in gym.registry:
-        close = [k for k in gym.registry if env_id.lower().split("-")[0] in k.lower()][:5]
-        hint = f" (did you mean {', '.join(close)}?)" if close else ""
-        raise CLIError(f"unknown env {env_id!r}: not a registered Gymnasium id{hint}")
 
 
 def _resolve_scenario(env_id: str, env_kwargs: dict | None) -> tuple[str, dict | None]:
@@ -75,9 +52,11 @@ def add_train_parser(sub) -> None:
     p.add_argument("--env", required=True, help="Gymnasium id (CartPole-v1, MountainCarContinuous-v0, drivesim/RandomTrack-v0, ...) "
                                                 "or scenario:NAME (see `drivesim scenarios`)")
     p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_type, default=0)
     _budget(p)
     p.add_argument("--out", required=True, help="run directory (checkpoint.pt, episodes.csv, metrics.csv, tb/, config.toml)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="train into a --out directory that is not empty, replacing the run in it")
     p.add_argument("--config", help="TOML file of config keys (flat key = value)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (repeatable); values are TOML: 0.1, true, [64, 64], \"gsde\"")
     p.add_argument("--num-envs", type=int, help="shorthand for --set num_envs=N")
@@ -98,9 +77,9 @@ def run_train(args) -> int:
 
     if args.algo not in ALGOS:
         raise CLIError(f"unknown algorithm {args.algo!r}; choose one of {', '.join(ALGOS)}")
-    _register_envs()
+    register_envs()
     args.env, scenario_kwargs = _resolve_scenario(args.env, _env_kwargs(args.env_kwargs))
-    _check_env(args.env)
+    check_env(args.env)
     try:
         overrides = parse_overrides(args.set)
         if args.num_envs is not None:
@@ -115,8 +94,10 @@ def run_train(args) -> int:
         return 0
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
+    _check_out_dir(Path(args.out), args.overwrite)
     print(f"drivesim train: {args.algo} on {args.env}, seed {args.seed}, config from {source}", file=sys.stderr)
     env_kwargs = scenario_kwargs
+    make_env(args.env, env_kwargs).close()  # bad settings are refused here, not in a worker mid-way
     evaluator = _heldout_evaluator(args, env_kwargs)
     try:
         result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, episodes=args.episodes, out_dir=args.out,
@@ -129,6 +110,36 @@ def run_train(args) -> int:
             evaluator.close()
     _summary(result)
     return 0
+
+
+# what a training run writes in its directory (--overwrite removes the old run's copies)
+RUN_FILES = ("checkpoint.pt", "best.pt", "episodes.csv", "metrics.csv", "heldout.csv", "config.toml", "tb")
+
+
+def _check_out_dir(out: Path, overwrite: bool) -> None:
+    """A new run goes into a new or empty directory: never silently over another run's
+    checkpoint and logs, nor into a folder of unrelated files."""
+    writable_dir(out, "--out")
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    if (out / "checkpoint.pt").exists() and not overwrite:
+        raise CLIError(f"--out {str(out)!r} holds a training run (checkpoint.pt); continue it with "
+                       f"`drivesim resume --out {out} --steps N`, or start over with --overwrite")
+    others = sorted(p.name for p in out.iterdir() if p.name not in RUN_FILES)
+    if others:
+        raise CLIError(f"--out {str(out)!r} is not a run directory (it holds {', '.join(others[:5])}"
+                       f"{' ...' if len(others) > 5 else ''}); choose a new or empty directory")
+    if not overwrite:
+        raise CLIError(f"--out {str(out)!r} holds the files of a training run; choose a new directory, or --overwrite")
+    import shutil
+
+    for name in RUN_FILES:  # the old run's files, so that the directory holds one run
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+    print(f"drivesim train: --overwrite: removed the previous run in {out}", file=sys.stderr)
 
 
 def _heldout_evaluator(args, env_kwargs: dict):
@@ -169,12 +180,15 @@ def add_resume_parser(sub) -> None:
 def run_resume(args) -> int:
     import agents
 
-    _register_envs()
-    if not (Path(args.out) / "checkpoint.pt").is_file():
+    register_envs()
+    checkpoint = Path(args.out) / "checkpoint.pt"
+    if not checkpoint.is_file():
         raise CLIError(f"no checkpoint.pt in {args.out!r}")
+    writable_dir(args.out, "--out")
     try:
+        env_id = checkpoint_env_id(agents.load_checkpoint(checkpoint)["env_id"], checkpoint)
         result = agents.resume(args.out, steps=args.steps, episodes=args.episodes, progress=not args.no_progress,
-                               tensorboard=not args.no_tensorboard)
+                               tensorboard=not args.no_tensorboard, env_id=env_id)
     except (agents.CheckpointError, agents.ConfigError) as err:
         raise CLIError(str(err)) from None
     _summary(result)
@@ -188,7 +202,7 @@ def add_eval_parser(sub) -> None:
     p.add_argument("--env", help="evaluate on this env id instead of the checkpoint's (spaces must match)")
     p.add_argument("--track", metavar="NAME|FILE", help="drivesim envs: drive this track (built-in name, .toml file or random:SEED)")
     p.add_argument("--env-kwargs", help="JSON object of keyword arguments for gymnasium.make (default: the checkpoint's)")
-    p.add_argument("--seed", type=int, default=1_000_000, help="episode i is reset with seed + i")
+    p.add_argument("--seed", type=seed_type, default=1_000_000, help="episode i is reset with seed + i (>= 0)")
     p.add_argument("--json", help="also write the returns and their statistics to this JSON file")
     p.set_defaults(func=run_eval)
 
@@ -198,20 +212,23 @@ def run_eval(args) -> int:
 
     import agents
 
-    _register_envs()
+    register_envs()
     if args.episodes <= 0:
         raise CLIError("--episodes must be positive")
     from drivesim_cli.checkpoints import resolve_checkpoint
 
+    if args.json:
+        writable_file(args.json, "--json")
+    checkpoint = resolve_checkpoint(args.checkpoint)
     try:
-        policy = agents.load_policy(resolve_checkpoint(args.checkpoint))
+        policy = agents.load_policy(checkpoint)
     except agents.CheckpointError as err:
         raise CLIError(str(err)) from None
     env_kwargs = _env_kwargs(args.env_kwargs) if args.env_kwargs else None
     if args.env:
         args.env, env_kwargs = _resolve_scenario(args.env, env_kwargs)
-        _check_env(args.env)
-    env_id = args.env or policy.env_id
+        check_env(args.env)
+    env_id = args.env or checkpoint_env_id(policy.env_id, checkpoint)
     episodes = None
     from drivesim_cli.driving import is_drivesim_env
 
@@ -222,8 +239,8 @@ def run_eval(args) -> int:
         raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
     else:
         try:
-            returns = agents.evaluate(policy, episodes=args.episodes, seed=args.seed, env_id=args.env, env_kwargs=env_kwargs)
-        except agents.CheckpointError as err:
+            returns = agents.evaluate(policy, episodes=args.episodes, seed=args.seed, env_id=env_id, env_kwargs=env_kwargs)
+        except (agents.CheckpointError, agents.ConfigError) as err:
             raise CLIError(str(err)) from None
     print(f"{env_id}: {args.episodes} deterministic episodes, mean return {returns.mean():.2f} +/- {returns.std():.2f} (std)"
           f"  [min {returns.min():.2f}, max {returns.max():.2f}]")
@@ -239,27 +256,23 @@ def run_eval(args) -> int:
         report.update(env_kwargs=env_kwargs, mean_laps=float(laps.mean()), clean_lap_rate=len(clean) / len(episodes),
                       per_episode=[ep.to_dict() for ep in episodes])
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
+        from drivesim.atomic import atomic_write
+
+        with atomic_write(args.json) as fh:
+            fh.write(json.dumps(report, indent=2) + "\n")
     return 0
 
 
 def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args):
     """Deterministic drivesim episodes, one at a time, with laps, lap times and collisions."""
-    import gymnasium as gym
-
     from drivesim.evaluation import drive
-    from drivesim.tracks import TrackError
 
     from drivesim_cli.driving import on_track
 
     kwargs = dict(policy.env_kwargs if env_kwargs is None else env_kwargs)
     if args.track:
         env_id, kwargs = on_track(env_id, kwargs, args.track)
-    try:
-        env = gym.make(env_id, **kwargs)
-    except (TrackError, TypeError, ValueError) as err:
-        raise CLIError(f"cannot make env {env_id!r}: {err}") from None
+    env = make_env(env_id, kwargs)
     try:
         _check_policy_spaces(policy, env, env_id)
         episodes = [drive(env, policy, seed=args.seed + i)[0] for i in range(args.episodes)]

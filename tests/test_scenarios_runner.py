@@ -171,12 +171,12 @@ def test_baseline_update_round_trip(suite_file, tmp_path, capsys, monkeypatch):
     assert json.loads((tmp_path / "r2.json").read_text())["baseline"] == str(path)
     # an update that fails half-way leaves the old baseline intact
     before = path.read_text()
-    import scenarios.baseline as sb
+    import drivesim.atomic
 
     def boom(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(sb.os, "replace", boom)
+    monkeypatch.setattr(drivesim.atomic.os, "replace", boom)
     suite = scenarios.load_suite(suite_file)
     with pytest.raises(OSError):
         write_baseline(path, run_suite(dataclasses.replace(suite, scenarios=suite.scenarios[:1]), "reference"))

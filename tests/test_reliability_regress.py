@@ -1,0 +1,134 @@
+"""issue 9: `drivesim regress` never loses a baseline and refuses bad baselines and paths up front."""
+
+import json
+import os
+import textwrap
+
+import pytest
+
+from drivesim_cli import main
+
+SHORT = """
+    description = "the first 60 steps of the oval"
+    seeds = [0, 1]
+    max_steps = 60
+    [env]
+    track = "oval"
+    [criteria]
+    min_progress = 20.0
+"""
+
+
+@pytest.fixture
+def suite(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "short.toml").write_text(textwrap.dedent(SHORT))
+    path = tmp_path / "suite.toml"
+    path.write_text('name = "tiny"\nscenarios = ["short.toml"]\nbaseline = "baseline.json"\n')
+    return path
+
+
+def regress(capsys, *argv):
+    code = main(["regress", *argv, "--workers", "1", "-q"])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_update_baseline_with_failing_runs_or_another_driver_leaves_it_byte_identical(suite, tmp_path, capsys):
+    base = tmp_path / "baseline.json"
+    assert regress(capsys, "--suite", str(suite), "--update-baseline")[0] == 0
+    before = base.read_bytes()
+    # the zero driver fails every run: refused before running (another driver), exit 2
+    code, _, err = regress(capsys, "--suite", str(suite), "--driver", "zero", "--update-baseline")
+    assert code == 2 and "recorded with driver 'reference'" in err and "--force" in err
+    assert base.read_bytes() == before
+    # the same driver name with failing runs: the suite runs, nothing is written, exit 1
+    (tmp_path / "short.toml").write_text(textwrap.dedent(SHORT).replace("min_progress = 20.0", "min_progress = 1e6"))
+    code, out, _ = regress(capsys, "--suite", str(suite), "--update-baseline")
+    assert code == 1 and "NOT updated" in out and "short/seed=0 failed its criteria" in out
+    assert base.read_bytes() == before
+
+
+def test_force_replaces_and_says_what_it_replaces(suite, tmp_path, capsys):
+    base = tmp_path / "baseline.json"
+    assert regress(capsys, "--suite", str(suite), "--update-baseline")[0] == 0
+    code, _, err = regress(capsys, "--suite", str(suite), "--driver", "zero", "--update-baseline", "--force")
+    assert code == 1  # the runs still fail their criteria
+    assert "driver 'reference'" in err and "short/seed=0: status pass -> fail" in err
+    assert json.loads(base.read_text())["driver"] == "zero"
+
+
+_made = []
+
+
+def _reference_but_the_second_run_errors(env):
+    import drivesim
+
+    _made.append(env)
+    if len(_made) == 2:
+        raise RuntimeError("the policy crashed")
+    return drivesim.ReferenceDriver(env)
+
+
+def test_an_erroring_run_does_not_delete_its_entry(suite, tmp_path, capsys):
+    import scenarios
+    from scenarios.baseline import load_baseline
+    from drivesim_cli.regress import _update_baseline
+
+    base = tmp_path / "baseline.json"
+    assert regress(capsys, "--suite", str(suite), "--update-baseline")[0] == 0
+    before = base.read_bytes()
+    result = scenarios.run_suite(scenarios.load_suite(suite), scenarios.Driver("reference", _reference_but_the_second_run_errors))
+    assert [r.status for r in result.runs] == ["pass", "error"]
+    assert not _update_baseline(str(base), result, load_baseline(base), force=False)
+    assert base.read_bytes() == before and "short/seed=1 errored" in result.notes[-1]
+
+
+@pytest.mark.parametrize("mutate, field", [
+    (lambda d: d["runs"]["short/seed=0"].__setitem__("metrics", [1, 2]), "runs.short/seed=0.metrics"),
+    (lambda d: d["runs"]["short/seed=0"]["metrics"].__setitem__("progress", "far"), "runs.short/seed=0.metrics.progress"),
+    (lambda d: d["runs"]["short/seed=0"].__setitem__("status", 3), "runs.short/seed=0.status"),
+    (lambda d: d["runs"].__setitem__("short/seed=1", "pass"), "runs.short/seed=1"),
+])
+def test_a_baseline_with_wrong_types_is_refused_before_running(suite, tmp_path, capsys, mutate, field):
+    base = tmp_path / "baseline.json"
+    assert regress(capsys, "--suite", str(suite), "--update-baseline")[0] == 0
+    data = json.loads(base.read_text())
+    mutate(data)
+    base.write_text(json.dumps(data))
+    (tmp_path / "runs" / "regress" / "tiny.reference.json").unlink()
+    code, _, err = regress(capsys, "--suite", str(suite))
+    assert code == 2 and f"field '{field}'" in err and "Traceback" not in err
+    assert not (tmp_path / "runs" / "regress" / "tiny.reference.json").exists()  # refused before running
+
+
+@pytest.mark.parametrize("value", ["NaN", "Infinity", "-Infinity", "1e999"])
+def test_a_baseline_holding_nan_or_infinity_is_refused(suite, tmp_path, capsys, value):
+    base = tmp_path / "baseline.json"
+    assert regress(capsys, "--suite", str(suite), "--update-baseline")[0] == 0
+    text = json.dumps(json.loads(base.read_text()))
+    old = json.loads(text)["runs"]["short/seed=0"]["metrics"]["progress"]
+    base.write_text(text.replace(f'"progress": {json.dumps(old)}', f'"progress": {value}', 1))
+    code, _, err = regress(capsys, "--suite", str(suite))
+    assert code == 2 and "Traceback" not in err
+    assert "progress" in err or value.lstrip("-") in err
+
+
+def test_unwritable_baseline_paths_are_refused_before_running(suite, tmp_path, capsys):
+    (tmp_path / "a-file").write_text("x")
+    (tmp_path / "a-dir").mkdir()
+    for path, message in ((tmp_path / "a-dir", "is a directory"), (tmp_path / "a-file" / "b.json", "is a file"),
+                          ("/proc/drivesim-baseline.json", "cannot write")):
+        code, _, err = regress(capsys, "--suite", str(suite), "--update-baseline", "--baseline", str(path))
+        assert code == 2 and message in err and "--baseline" in err, err
+    assert not (tmp_path / "runs").exists()  # nothing ran
+
+
+def test_rewritten_baselines_and_reports_respect_the_umask(suite, tmp_path, capsys):
+    old = os.umask(0o022)
+    try:
+        assert regress(capsys, "--suite", str(suite), "--update-baseline", "--json", str(tmp_path / "r.json"))[0] == 0
+    finally:
+        os.umask(old)
+    for name in ("baseline.json", "r.json"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name

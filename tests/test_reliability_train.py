@@ -1,0 +1,119 @@
+"""issue 9: `drivesim train` and `resume` never lose a run, never save a diverged one, and
+refuse bad input with exit status 2 naming it."""
+
+import os
+import warnings
+
+import pytest
+import torch
+
+import agents
+from drivesim_cli import main
+
+TINY = ["--no-progress", "--no-tensorboard", "--set", "n_steps=32", "--set", "batch_size=32", "--set", "n_epochs=1",
+        "--set", "num_envs=2"]
+
+
+def run(capsys, *argv):
+    try:
+        code = main(list(argv))
+    except SystemExit as exit_:  # argparse's errors (exit status 2)
+        code = exit_.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def train(out, *extra, algo="ppo", env="CartPole-v1", steps="128"):
+    return ["train", "--env", env, "--algo", algo, "--steps", steps, "--out", str(out), *TINY, *extra]
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished") / "run"
+    assert main(train(out)) == 0
+    return out
+
+
+def snapshot(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_train_into_a_finished_run_is_refused_and_suggests_resume(finished_run, capsys):
+    before = snapshot(finished_run)
+    code, _, err = run(capsys, *train(finished_run, algo="hybrid"))
+    assert code == 2 and "drivesim resume" in err and "--overwrite" in err
+    assert snapshot(finished_run) == before
+
+
+def test_train_into_a_folder_of_unrelated_files_is_refused(tmp_path, capsys):
+    (tmp_path / "thesis.tex").write_text("my work")
+    for extra in ((), ("--overwrite",)):
+        code, _, err = run(capsys, *train(tmp_path, *extra))
+        assert code == 2 and "thesis.tex" in err
+    assert os.listdir(tmp_path) == ["thesis.tex"] and (tmp_path / "thesis.tex").read_text() == "my work"
+
+
+def test_overwrite_replaces_the_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(train(out)) == 0
+    (out / "best.pt").write_bytes((out / "checkpoint.pt").read_bytes())  # as if trained with --heldout
+    code, _, err = run(capsys, *train(out, "--overwrite", algo="hybrid"))
+    assert code == 0 and "removed the previous run" in err
+    assert agents.load_checkpoint(out / "checkpoint.pt")["algo"] == "hybrid" and not (out / "best.pt").exists()
+
+
+@pytest.mark.parametrize("out, message", [("a-file", "is a file"), ("a-file/run", "is a file"), ("/proc/drivesim-run", "cannot write")])
+def test_out_that_cannot_be_a_run_directory_is_refused(tmp_path, capsys, out, message):
+    (tmp_path / "a-file").write_text("x")
+    path = out if out.startswith("/") else tmp_path / out
+    code, _, err = run(capsys, *train(path))
+    assert code == 2 and message in err and "--out" in err and "Traceback" not in err
+
+
+def test_a_diverging_run_never_saves_nan_over_a_good_checkpoint(finished_run, tmp_path, capsys):
+    good = (finished_run / "checkpoint.pt").read_bytes()
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "checkpoint.pt").write_bytes(good)
+    code, _, err = run(capsys, *train(out, "--overwrite", "--set", "lr=1e308", steps="1024"))
+    assert code == 2 and "diverged by step" in err and "Traceback" not in err
+    assert not (out / "checkpoint.pt").exists()  # --overwrite removed the old one; no NaN one replaced it
+    # resuming a good run with a diverging learning rate keeps the good checkpoint byte-identical
+    run_dir = tmp_path / "good"
+    run_dir.mkdir()
+    for name in ("checkpoint.pt", "config.toml"):
+        (run_dir / name).write_bytes((finished_run / name).read_bytes())
+    ckpt = torch.load(run_dir / "checkpoint.pt", weights_only=True)
+    ckpt["config"]["lr"] = 1e308
+    torch.save(ckpt, run_dir / "checkpoint.pt")
+    before = (run_dir / "checkpoint.pt").read_bytes()
+    code, _, err = run(capsys, "resume", "--out", str(run_dir), "--steps", "512", "--no-progress", "--no-tensorboard")
+    assert code == 2 and "diverged" in err
+    assert (run_dir / "checkpoint.pt").read_bytes() == before
+
+
+def test_divergence_names_the_step_and_the_loss():
+    agent = type("A", (), {"state_dict": lambda self: {"actor": {"w": torch.ones(2)}}})()
+    with pytest.raises(agents.DivergenceError, match=r"by step 2,048: value_loss = inf"):
+        agents.train.__globals__["check_finite"](agent, {"policy_loss": 0.1, "value_loss": float("inf")}, 2048)
+
+
+def test_checkpoints_respect_the_umask(tmp_path):
+    old = os.umask(0o022)
+    try:
+        assert main(train(tmp_path / "run")) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / "run" / "checkpoint.pt").stat().st_mode & 0o777 == 0o644
+
+
+def test_torch_threads_is_capped_at_the_cores_with_a_warning(tmp_path):
+    before = torch.get_num_threads()
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            assert main(train(tmp_path / "run", "--set", "torch_threads=1000")) == 0
+        assert torch.get_num_threads() <= len(os.sched_getaffinity(0))
+    finally:
+        torch.set_num_threads(before)
+    assert any("torch_threads" in str(w.message) and "1000" in str(w.message) for w in caught)
