@@ -10,10 +10,11 @@
 Envs are chosen by Gymnasium id only; this package never imports drivesim or scenarios.
 """
 
-from .checkpoint import CheckpointError, load_checkpoint
+from .checkpoint import CheckpointError, check_compatible, load_checkpoint
 from .config import ALGORITHMS, ConfigError, make_config, resolve_config
-from .evaluate import Policy, evaluate, load_policy
-from .train import DivergenceError, TrainResult, TrainState, resume, train
+from .evaluate import DeterministicPolicy, evaluate, load_policy
+from .train import Budget, DivergenceError, RunState, TrainResult, TrainState, resume, train
 
-__all__ = ["ALGORITHMS", "CheckpointError", "ConfigError", "DivergenceError", "Policy", "TrainResult", "TrainState", "evaluate",
-           "load_checkpoint", "load_policy", "make_config", "resolve_config", "resume", "train"]
+__all__ = ["ALGORITHMS", "Budget", "CheckpointError", "ConfigError", "DeterministicPolicy", "DivergenceError", "RunState",
+           "TrainResult", "TrainState", "check_compatible", "evaluate", "load_checkpoint", "load_policy", "make_config",
+           "resolve_config", "resume", "train"]

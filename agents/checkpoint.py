@@ -59,9 +59,18 @@ def _describe(spec: dict[str, Any]) -> str:
     return f"Discrete({spec['n']})" if spec["type"] == "Discrete" else f"Box(shape={tuple(spec['shape'])})"
 
 
-def check_spaces(ckpt: dict[str, Any], observation_space: gym.Space, action_space: gym.Space, env_id: str) -> None:
-    """Raise CheckpointError if the env's spaces are not the checkpoint's."""
-    for what, saved, actual in (("observation", ckpt["observation_space"], observation_space), ("action", ckpt["action_space"], action_space)):
+def check_compatible(trained, env, env_id: str) -> None:
+    """Raise CheckpointError unless `env` has the observation and action spaces that
+    `trained` was made for. `trained` is anything with `observation_space` and
+    `action_space` (Gymnasium spaces) and `env_id` (the env it was trained on): a loaded
+    policy, or the RunState of a run being resumed. `env` is anything with the two
+    spaces (an env, a collector); `env_id` names it in the message.
+
+    The one check between a policy and an env: `evaluate`, `resume`, and the CLI's
+    `eval` and `regress` all call it."""
+    for what in ("observation", "action"):
+        saved = space_spec(getattr(trained, f"{what}_space"))
+        actual = getattr(env, f"{what}_space")
         try:
             have = space_spec(actual)
         except CheckpointError:
@@ -71,7 +80,7 @@ def check_spaces(ckpt: dict[str, Any], observation_space: gym.Space, action_spac
             else have["shape"] == saved["shape"] and np.allclose(have["low"], saved["low"]) and np.allclose(have["high"], saved["high"]))
         if not same:
             raise CheckpointError(f"checkpoint {what} space {_describe(saved)} does not match env {env_id!r} {what} space {_describe(have)}"
-                                  f" (the checkpoint was trained on {ckpt['env_id']!r})")
+                                  f" (the checkpoint was trained on {trained.env_id!r})")
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:

@@ -14,7 +14,7 @@ import tomllib
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 PRESET_DIR = Path(__file__).parent / "presets"
 
@@ -34,7 +34,9 @@ def _f(default: Any, doc: str, choices: tuple | None = None):
 
 @dataclass
 class CommonConfig:
-    """Fields shared by every algorithm."""
+    """Fields shared by every algorithm. Each algorithm's config class carries its name, `algo`."""
+
+    algo: ClassVar[str] = ""
 
     num_envs: int = _f(1, "Number of parallel environments (a Gymnasium vector env).")
     vectorization: str = _f("sync", "Vector env kind: 'sync' (one process) or 'async' (one process per env).", ("sync", "async"))
@@ -75,6 +77,8 @@ class CommonConfig:
 class ACConfig(CommonConfig):
     """Vanilla actor-critic (eq. 16-17): one update per env step, SARSA action-value critic."""
 
+    algo: ClassVar[str] = "ac"
+
     max_grad_norm: float = _f(0.0, "Clip the gradient norm of each network to this value (<= 0 disables; eq. 16-17 have no clipping).")
     lr_actor: float = _f(1e-3, "Actor learning rate alpha (Adam).")
     lr_critic: float = _f(5e-3, "Critic learning rate beta (Adam).")
@@ -92,6 +96,8 @@ class ACConfig(CommonConfig):
 @dataclass
 class HybridOnlineConfig(ACConfig):
     """Hybrid eq. 21 read online (section 4.1): one update per step, theta_old one update behind."""
+
+    algo: ClassVar[str] = "hybrid-online"
 
     clip_eps: float = _f(0.2, "Clip range eps of the ratio pi_theta / pi_theta_old.")
 
@@ -135,6 +141,8 @@ class BatchedConfig(CommonConfig):
 class HybridConfig(BatchedConfig):
     """Hybrid eq. 21 batched: rollouts, several epochs of shuffled minibatches against the rollout policy."""
 
+    algo: ClassVar[str] = "hybrid"
+
     critic: str = _f("v", "'q' = action-value critic learned by SARSA TD(0) as in the paper; 'v' = state-value critic with GAE.", ("q", "v"))
     multiplier: str = _f("normalized", "What multiplies log clip(rho): 'q' = the action value (q_w(s,a), or the GAE return with critic 'v') as in eq. 21; 'q-v' = that minus V(s); 'normalized' = (q - V) normalised per minibatch.", ("q", "q-v", "normalized"))
 
@@ -143,17 +151,17 @@ class HybridConfig(BatchedConfig):
 class PPOConfig(BatchedConfig):
     """PPO-clip with GAE (Schulman et al. 2017), as CleanRL / SB3 implement it."""
 
+    algo: ClassVar[str] = "ppo"
+
     norm_adv: bool = _f(True, "Normalise advantages per minibatch.")
     clip_vloss: bool = _f(False, "Clip the value loss around the rollout's value predictions (CleanRL's default is on, SB3's off).")
 
 
-CONFIG_CLASSES: dict[str, type[CommonConfig]] = {
-    "ac": ACConfig,
-    "hybrid-online": HybridOnlineConfig,
-    "hybrid": HybridConfig,
-    "ppo": PPOConfig,
-}
-ALGORITHMS = tuple(CONFIG_CLASSES)
+CONFIG_CLASSES: dict[str, type[CommonConfig]] = {cls.algo: cls for cls in (ACConfig, HybridOnlineConfig, HybridConfig, PPOConfig)}
+ALGORITHMS: tuple[str, ...] = tuple(CONFIG_CLASSES)
+"""The algorithm names, the one list (exported as `agents.ALGORITHMS`)."""
+ONLINE_ALGORITHMS: tuple[str, ...] = tuple(a for a, cls in CONFIG_CLASSES.items() if issubclass(cls, ACConfig))
+"""The algorithms that update once per env step (the slow ones per sample)."""
 
 
 def config_class(algo: str) -> type[CommonConfig]:

@@ -1,4 +1,4 @@
-"""The deterministic policy (`agents.load_policy`) and deterministic evaluation."""
+"""The deterministic policy of a trained agent (`agents.load_policy`) and deterministic evaluation."""
 
 from __future__ import annotations
 
@@ -10,17 +10,18 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from .checkpoint import CheckpointError, check_spaces, load_checkpoint, space_from_spec
+from .checkpoint import CheckpointError, check_compatible, load_checkpoint, space_from_spec
 from .config import ConfigError, make_config
 from .normalize import ObsNormalizer
 from .policies import Actor
 from .rollout import make_env
 
 
-class Policy:
+class DeterministicPolicy:
     """policy(obs) -> the deterministic action for one unbatched observation (the
     checkpoint's observation normalisation applied, clipped to the action space).
-    `policy.batch(obs)` does the same for a batch."""
+    `policy.batch(obs)` does the same for a batch. (drivesim calls any callable
+    obs -> action a policy; this is the one a trained agent gives.)"""
 
     def __init__(self, actor: Actor, obs_norm: ObsNormalizer, observation_space: gym.Space, action_space: gym.Space,
                  env_id: str, env_kwargs: dict[str, Any], algo: str = "", config: dict[str, Any] | None = None):
@@ -35,7 +36,7 @@ class Policy:
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
 
     @classmethod
-    def from_agent(cls, agent, env_id: str, env_kwargs: dict[str, Any] | None = None) -> "Policy":
+    def from_agent(cls, agent, env_id: str, env_kwargs: dict[str, Any] | None = None) -> "DeterministicPolicy":
         """A frozen copy of an agent's current deterministic policy."""
         return cls(copy.deepcopy(agent.actor), copy.deepcopy(agent.obs_norm), agent.observation_space, agent.action_space,
                    env_id, env_kwargs or {}, agent.algo)
@@ -53,10 +54,10 @@ class Policy:
         return int(out) if self.discrete else out
 
     def __repr__(self) -> str:
-        return f"Policy(algo={self.algo!r}, env_id={self.env_id!r}, observation_space={self.observation_space}, action_space={self.action_space})"
+        return f"DeterministicPolicy(algo={self.algo!r}, env_id={self.env_id!r}, observation_space={self.observation_space}, action_space={self.action_space})"
 
 
-def load_policy(path: str | Path) -> Policy:
+def load_policy(path: str | Path) -> DeterministicPolicy:
     """Load the deterministic policy of a checkpoint (file, or a run directory holding
     checkpoint.pt). Never executes code from the file; raises CheckpointError."""
     ckpt = load_checkpoint(path)
@@ -72,10 +73,10 @@ def load_policy(path: str | Path) -> Policy:
     except (ConfigError, KeyError, RuntimeError, TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} is inconsistent: {type(err).__name__}: {err}") from None
     actor.eval()
-    return Policy(actor, norm, obs_space, act_space, ckpt["env_id"], ckpt["env_kwargs"], ckpt["algo"], ckpt["config"])
+    return DeterministicPolicy(actor, norm, obs_space, act_space, ckpt["env_id"], ckpt["env_kwargs"], ckpt["algo"], ckpt["config"])
 
 
-def evaluate(policy: Policy, episodes: int = 100, seed: int = 1_000_000, env_id: str | None = None, env_kwargs: dict[str, Any] | None = None,
+def evaluate(policy: DeterministicPolicy, episodes: int = 100, seed: int = 1_000_000, env_id: str | None = None, env_kwargs: dict[str, Any] | None = None,
              max_parallel: int = 25) -> np.ndarray:
     """Returns of `episodes` deterministic episodes; episode i is reset with seed + i.
     Episodes run in parallel batches (one batched forward pass per step)."""
@@ -83,8 +84,7 @@ def evaluate(policy: Policy, episodes: int = 100, seed: int = 1_000_000, env_id:
     env_kwargs = policy.env_kwargs if env_kwargs is None else env_kwargs
     probe = make_env(env_id, env_kwargs)
     try:
-        check_spaces({"observation_space": _spec(policy.observation_space), "action_space": _spec(policy.action_space), "env_id": policy.env_id},
-                     probe.observation_space, probe.action_space, env_id)
+        check_compatible(policy, probe, env_id)
     finally:
         probe.close()
     returns = np.zeros(episodes, np.float64)
@@ -105,7 +105,3 @@ def evaluate(policy: Policy, episodes: int = 100, seed: int = 1_000_000, env_id:
         envs.close()
     return returns
 
-
-def _spec(space):
-    from .checkpoint import space_spec
-    return space_spec(space)

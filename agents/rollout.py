@@ -26,7 +26,9 @@ class ActFn(Protocol):
 
 
 @dataclass
-class Episode:
+class FinishedEpisode:
+    """An episode that ended during a rollout: its return, length and env."""
+
     ret: float
     length: int
     env_index: int
@@ -42,7 +44,7 @@ class Rollout:
     next_obs: np.ndarray  # (T, N, obs_dim) the true s_{t+1}
     last_obs: np.ndarray  # (N, obs_dim) the observation the next rollout starts from
     extras: dict[str, np.ndarray] = field(default_factory=dict)  # (T, N, ...) from act
-    episodes: list[Episode] = field(default_factory=list)  # completed during this rollout
+    episodes: list[FinishedEpisode] = field(default_factory=list)  # completed during this rollout
 
     @property
     def dones(self) -> np.ndarray:
@@ -96,7 +98,7 @@ class VectorEnvCollector(Collector):
         trunc = np.zeros((n_steps, n), bool)
         actions_buf = None
         extras: dict[str, np.ndarray] = {}
-        episodes: list[Episode] = []
+        episodes: list[FinishedEpisode] = []
         for t in range(n_steps):
             obs_buf[t] = self._obs
             actions, env_actions, ex = act(self._obs, self._episode_start)
@@ -117,7 +119,7 @@ class VectorEnvCollector(Collector):
             self._ep_return += r
             self._ep_length += 1
             for i in np.flatnonzero(done):
-                episodes.append(Episode(float(self._ep_return[i]), int(self._ep_length[i]), int(i)))
+                episodes.append(FinishedEpisode(float(self._ep_return[i]), int(self._ep_length[i]), int(i)))
             self._ep_return[done] = 0.0
             self._ep_length[done] = 0
             self._obs = obs

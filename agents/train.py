@@ -1,14 +1,19 @@
 """The training loop shared by every algorithm: collect, learn, log, checkpoint.
 
     result = agents.train("CartPole-v1", "hybrid", seed=0, steps=100_000, out_dir="runs/cp")
+    result = agents.resume("runs/cp", steps=50_000)      # 50,000 more, from its checkpoint
 
-The run directory holds `checkpoint.pt`, `episodes.csv` (one row per finished episode),
-`metrics.csv` (training scalars), `tb/` (TensorBoard) and `config.toml` (the resolved config).
+`train` resolves the config and the `Budget`, then runs a `_Run`: it seeds, makes the
+collector and the agent (restoring them from a `RunState` when resuming), and loops
+collect -> learn -> record episodes -> log -> callback until the budget is spent, saving
+the checkpoint at the end whatever happens. A `RunState` is where a run stands (its
+counters, saved in every checkpoint); `resume` is `train(..., resume_from=RunState.from_checkpoint(ckpt))`.
+The run directory's files are described in agents/runlog.py.
 """
 
 from __future__ import annotations
 
-import csv
+import dataclasses
 import math
 import os
 import random
@@ -18,20 +23,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+import gymnasium as gym
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from .algorithms import make_agent
-from .checkpoint import CheckpointError, check_spaces, load_checkpoint, non_finite, save_checkpoint, space_spec
+from .checkpoint import CheckpointError, check_compatible, load_checkpoint, non_finite, save_checkpoint, space_from_spec, space_spec
 from .config import CommonConfig, ConfigError, config_class, make_config, resolve_config, to_dict
-from .evaluate import Policy
-from .rollout import Collector, VectorEnvCollector
+from .evaluate import DeterministicPolicy
+from .rollout import Collector, FinishedEpisode, VectorEnvCollector
+from .runlog import RunLog, write_config_toml
 
-METRIC_KEYS = ("step", "episodes", "time", "sps", "policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
-               "explained_variance", "lr", "clip_eps", "q", "action_std", "recent_return")
+RESUME_SEED_STRIDE = 7919
+"""A resumed run reseeds with seed + RESUME_SEED_STRIDE * (1 + steps done): a fresh seed,
+so that it does not replay the random streams of the run's start, and still deterministic."""
 
+RECENT_EPISODES = 100
+"""`recent_return` (metrics.csv, the progress bar) is the mean return of this many last episodes."""
 
 LOSS_KEYS = ("policy_loss", "value_loss", "entropy", "approx_kl")
+"""The logged scalars that must stay finite (else the run has diverged)."""
 
 
 class DivergenceError(ConfigError):
@@ -47,6 +59,17 @@ def check_finite(agent, metrics: dict[str, float], step: int) -> None:
         what = ", ".join(losses) if losses else f"non-finite weights in {', '.join(weights[:3])}"
         raise DivergenceError(f"training diverged by step {step:,}: {what}; nothing non-finite was saved "
                               "(the last good checkpoint is kept); try a smaller learning rate")
+
+
+def usable_threads(wanted: int) -> int:
+    """`torch_threads` capped at the cores this process may run on (more threads than cores
+    only makes every thread wait: 1000 made training 100 times slower)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if wanted > cores:
+        warnings.warn(f"config key 'torch_threads': {wanted} exceeds the {cores} cores available; using {cores}",
+                      RuntimeWarning, stacklevel=3)
+        return cores
+    return wanted
 
 
 @dataclass
@@ -76,19 +99,73 @@ class TrainState:
     save_checkpoint: Callable[[Path], Path] | None = None
     """Writes a full, resumable checkpoint of the run as it is now to the given path."""
 
-    def policy(self) -> Policy:
-        return Policy.from_agent(self.agent, self.env_id, self.env_kwargs)
+    def policy(self) -> DeterministicPolicy:
+        return DeterministicPolicy.from_agent(self.agent, self.env_id, self.env_kwargs)
 
 
-def usable_threads(wanted: int) -> int:
-    """`torch_threads` capped at the cores this process may run on (more threads than cores
-    only makes every thread wait: 1000 made training 100 times slower)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if wanted > cores:
-        warnings.warn(f"config key 'torch_threads': {wanted} exceeds the {cores} cores available; using {cores}",
-                      RuntimeWarning, stacklevel=3)
-        return cores
-    return wanted
+@dataclass
+class RunState:
+    """Where a run stands: its seed and counters (saved in every checkpoint as
+    `counters`), and, for a run to be continued, the agent's state and the env and
+    spaces it was trained on. `train(..., resume_from=state)` continues it."""
+
+    seed: int = 0
+    steps: int = 0
+    episodes: int = 0
+    updates: int = 0
+    train_seconds: float = 0.0
+    agent: dict[str, Any] | None = None
+    env_id: str = ""
+    observation_space: gym.Space | None = None
+    action_space: gym.Space | None = None
+
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict[str, Any]) -> RunState:
+        """The state saved in a checkpoint (a dict from `agents.load_checkpoint`)."""
+        try:
+            c = ckpt["counters"]
+            return cls(seed=int(c.get("seed", 0)), steps=int(c["steps"]), episodes=int(c["episodes"]), updates=int(c["updates"]),
+                       train_seconds=float(c["train_seconds"]), agent=ckpt["agent"], env_id=ckpt["env_id"],
+                       observation_space=space_from_spec(ckpt["observation_space"]), action_space=space_from_spec(ckpt["action_space"]))
+        except (KeyError, TypeError, ValueError) as err:
+            raise CheckpointError(f"checkpoint counters or spaces are inconsistent: {type(err).__name__}: {err}") from None
+
+    def counters(self) -> dict[str, Any]:
+        return {"steps": self.steps, "episodes": self.episodes, "updates": self.updates,
+                "train_seconds": float(self.train_seconds), "seed": self.seed}
+
+    def run_seed(self) -> int:
+        """The seed of this leg: the run's seed for a fresh run, a fresh one on resuming."""
+        return self.seed if self.updates == 0 else self.seed + RESUME_SEED_STRIDE * (1 + self.steps)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """How long a run trains: until its `unit` counter ("steps" or "episodes") reaches
+    `target`. The schedules (learning rate, clip range) span the whole run, from 0 to
+    `target`, so a resumed run continues them where they stopped."""
+
+    unit: str
+    amount: int  # this leg's share: target minus the count at its start
+    target: int
+
+    @classmethod
+    def for_run(cls, steps: int | None, episodes: int | None, state: RunState) -> Budget:
+        if (steps is None) == (episodes is None):
+            raise ConfigError("give exactly one budget: steps or episodes")
+        unit, amount = ("steps", steps) if steps is not None else ("episodes", episodes)
+        if amount <= 0:
+            raise ConfigError("the budget must be positive")
+        return cls(unit, amount, getattr(state, unit) + amount)
+
+    def used(self, state: RunState) -> int:
+        return getattr(state, self.unit)
+
+    def spent(self, state: RunState) -> bool:
+        return self.used(state) >= self.target
+
+    def progress_remaining(self, state: RunState) -> float:
+        return max(0.0, 1.0 - self.used(state) / self.target)
 
 
 def seed_everything(seed: int) -> None:
@@ -97,74 +174,53 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-class _Loggers:
-    def __init__(self, out_dir: Path | None, tensorboard: bool, append: bool):
-        self.out_dir = out_dir
-        self.tb = None
-        self._ep_fh = self._m_fh = None
-        if out_dir is None:
-            return
-        out_dir.mkdir(parents=True, exist_ok=True)
-        mode = "a" if append else "w"
-        new_ep = not (append and (out_dir / "episodes.csv").exists())
-        new_m = not (append and (out_dir / "metrics.csv").exists())
-        self._ep_fh = open(out_dir / "episodes.csv", mode, newline="")
-        self._m_fh = open(out_dir / "metrics.csv", mode, newline="")
-        self.ep = csv.writer(self._ep_fh)
-        self.m = csv.DictWriter(self._m_fh, fieldnames=METRIC_KEYS, extrasaction="ignore")
-        if new_ep:
-            self.ep.writerow(["episode", "step", "return", "length", "time"])
-        if new_m:
-            self.m.writeheader()
-        if tensorboard:
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-                self.tb = SummaryWriter(str(out_dir / "tb"))
-            except ImportError:  # pragma: no cover - tensorboard is a dependency
-                self.tb = None
-
-    def episode(self, index: int, step: int, ret: float, length: int, t: float) -> None:
-        if self._ep_fh is not None:
-            self.ep.writerow([index, step, f"{ret:.4f}", length, f"{t:.2f}"])
-        if self.tb is not None:
-            self.tb.add_scalar("charts/episode_return", ret, step)
-            self.tb.add_scalar("charts/episode_length", length, step)
-
-    def metrics(self, row: dict[str, float]) -> None:
-        if self._m_fh is not None:
-            self.m.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-            self._m_fh.flush()
-            self._ep_fh.flush()
-        if self.tb is not None:
-            for k, v in row.items():
-                if k not in ("step", "episodes") and isinstance(v, (int, float)) and not (isinstance(v, float) and math.isnan(v)):
-                    group = "charts" if k in ("sps", "recent_return", "lr", "clip_eps", "time") else "losses"
-                    self.tb.add_scalar(f"{group}/{k}", v, row["step"])
-
-    def close(self) -> None:
-        for fh in (self._ep_fh, self._m_fh):
-            if fh is not None:
-                fh.close()
-        if self.tb is not None:
-            self.tb.close()
-
-
 def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, episodes: int | None = None,
           out_dir: str | Path | None = None, config: CommonConfig | dict[str, Any] | None = None,
           config_file: str | Path | None = None, overrides: dict[str, Any] | None = None,
           env_kwargs: dict[str, Any] | None = None, progress: bool = True, tensorboard: bool = True,
           callback: Callable[[TrainState], bool | None] | None = None, callback_every: int = 10_000,
-          collector: Collector | None = None, _resume: dict[str, Any] | None = None) -> TrainResult:
+          collector: Collector | None = None, resume_from: RunState | None = None) -> TrainResult:
     """Train `algo` on the Gymnasium env `env_id` for `steps` env steps or `episodes` episodes.
 
     config: a config object or dict (else `config_file`, else the tuned preset for the env,
     else the defaults), then `overrides`. `callback(state)` runs every `callback_every` env
-    steps; returning True stops training. `collector` replaces the vector-env collector."""
-    if (steps is None) == (episodes is None):
-        raise ConfigError("give exactly one budget: steps or episodes")
-    if (steps is not None and steps <= 0) or (episodes is not None and episodes <= 0):
-        raise ConfigError("the budget must be positive")
-    env_kwargs = dict(env_kwargs or {})
+    steps; returning True stops training. `collector` replaces the vector-env collector.
+    `resume_from` continues a run (its seed, counters and agent) for `steps` or `episodes` more;
+    `seed` is then ignored."""
+    state = dataclasses.replace(resume_from) if resume_from is not None else RunState(seed=seed)
+    budget = Budget.for_run(steps, episodes, state)
+    cfg = _resolve_train_config(algo, env_id, config, config_file, overrides)
+    torch.set_num_threads(usable_threads(cfg.torch_threads))
+    run = _Run(env_id, algo, cfg, dict(env_kwargs or {}), state, out_dir, collector, tensorboard)
+    bar = tqdm(total=budget.amount, unit="step" if budget.unit == "steps" else "ep", desc=f"{algo} {env_id}",
+               dynamic_ncols=True, leave=True, disable=not progress)
+    diverged = False
+    try:
+        run.loop(budget, bar, callback, callback_every)
+    except DivergenceError:
+        diverged = True
+        raise
+    finally:
+        checkpoint = None if diverged else run.save()
+        bar.close()
+        run.close()
+    return run.result(budget, checkpoint)
+
+
+def resume(out_dir: str | Path, *, steps: int | None = None, episodes: int | None = None, progress: bool = True,
+           tensorboard: bool = True, env_id: str | None = None) -> TrainResult:
+    """Continue the run in `out_dir` (its checkpoint.pt, or a checkpoint file) for `steps` or `episodes` more.
+    `env_id` replaces the checkpoint's (e.g. the same id without a ``module:`` prefix, so
+    that no module named in the file is imported)."""
+    out = Path(out_dir)
+    ckpt = load_checkpoint(out)
+    run_dir = out if out.is_dir() else out.parent
+    return train(env_id or ckpt["env_id"], ckpt["algo"], steps=steps, episodes=episodes, out_dir=run_dir,
+                 config=make_config(ckpt["algo"], ckpt["config"]), env_kwargs=ckpt["env_kwargs"],
+                 progress=progress, tensorboard=tensorboard, resume_from=RunState.from_checkpoint(ckpt))
+
+
+def _resolve_train_config(algo: str, env_id: str, config, config_file, overrides) -> CommonConfig:
     if isinstance(config, CommonConfig):
         cfg = make_config(algo, overrides or {}, base=config) if overrides else config
     elif isinstance(config, dict):
@@ -173,161 +229,150 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
         cfg, _ = resolve_config(algo, env_id, config_file, overrides)
     if not isinstance(cfg, config_class(algo)):
         raise ConfigError(f"config of type {type(cfg).__name__} is not the config of algorithm {algo!r}")
-    torch.set_num_threads(usable_threads(cfg.torch_threads))
-    out = Path(out_dir) if out_dir is not None else None
-    counters = {"steps": 0, "episodes": 0, "updates": 0, "train_seconds": 0.0, "seed": seed}
-    if _resume is not None:
-        counters.update(_resume["counters"])
-        seed = int(counters["seed"])
-    # a resumed run reseeds with a fresh but deterministic seed, so it does not replay its start
-    run_seed = seed + 7919 * int(counters["updates"] > 0) * (1 + counters["steps"])
-    seed_everything(run_seed)
+    return cfg
+
+
+def _make_collector(env_id: str, env_kwargs: dict[str, Any], cfg: CommonConfig, seed: int) -> Collector:
     try:
-        col = collector or VectorEnvCollector(env_id, env_kwargs, cfg.num_envs, run_seed, cfg.vectorization)
+        return VectorEnvCollector(env_id, env_kwargs, cfg.num_envs, seed, cfg.vectorization)
     except Exception as err:
         if type(err).__module__.startswith("gymnasium") or isinstance(err, (ModuleNotFoundError, ImportError)):
             raise ConfigError(f"cannot make env {env_id!r}: {type(err).__name__}: {err}") from None
         raise
-    agent = make_agent(algo, cfg, col.observation_space, col.action_space)
-    if _resume is not None:
-        check_spaces(_resume, col.observation_space, col.action_space, env_id)
-        agent.load_state_dict(_resume["agent"])
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        _write_config_toml(out / "config.toml", algo, env_id, env_kwargs, seed, cfg)
-    log = _Loggers(out, tensorboard, append=_resume is not None)
 
-    start_steps, start_eps = counters["steps"], counters["episodes"]
-    target_steps = None if steps is None else start_steps + steps
-    target_eps = None if episodes is None else start_eps + episodes
-    ep_returns: list[float] = []
-    ep_lengths: list[int] = []
-    ep_steps: list[int] = []
-    recent: list[float] = []
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=steps if steps is not None else episodes, unit="step" if steps is not None else "ep",
-                   desc=f"{algo} {env_id}", dynamic_ncols=True, leave=True)
-    per_collect = agent.rollout_len * cfg.num_envs
-    next_log = counters["steps"] + cfg.log_interval
-    next_cb = counters["steps"] + callback_every
-    t_train = 0.0
-    last_log_t, last_log_step = 0.0, counters["steps"]
-    stop = False
 
-    def remaining() -> float:
-        if target_steps is not None:
-            return max(0.0, 1.0 - (counters["steps"] - start_steps) / steps) if _resume is None else max(0.0, 1.0 - counters["steps"] / target_steps)
-        return max(0.0, 1.0 - (counters["episodes"] - start_eps) / episodes) if _resume is None else max(0.0, 1.0 - counters["episodes"] / target_eps)
+@dataclass
+class _EpisodeHistory:
+    """The episodes this leg of the run finished, for the TrainResult."""
 
-    def save(path: Path | None = None) -> Path | None:
-        if path is None and out is None:
+    returns: list[float] = field(default_factory=list)
+    lengths: list[int] = field(default_factory=list)
+    end_steps: list[int] = field(default_factory=list)
+
+    def add(self, episode: FinishedEpisode, step: int) -> None:
+        self.returns.append(episode.ret)
+        self.lengths.append(episode.length)
+        self.end_steps.append(step)
+
+    def drop_last(self, n: int) -> None:
+        for values in (self.returns, self.lengths, self.end_steps):
+            del values[len(values) - n:]
+
+    def recent_mean(self) -> float | None:
+        return float(np.mean(self.returns[-RECENT_EPISODES:])) if self.returns else None
+
+
+class _Run:
+    """One leg of a training run: the seeded collector and agent, the logs and the state."""
+
+    def __init__(self, env_id: str, algo: str, cfg: CommonConfig, env_kwargs: dict[str, Any], state: RunState,
+                 out_dir: str | Path | None, collector: Collector | None, tensorboard: bool):
+        self.env_id, self.algo, self.cfg, self.env_kwargs, self.state = env_id, algo, cfg, env_kwargs, state
+        self.out = Path(out_dir) if out_dir is not None else None
+        resuming = state.agent is not None
+        seed_everything(state.run_seed())  # before the collector and the agent draw from torch / numpy
+        self.owns_collector = collector is None
+        self.collector = collector or _make_collector(env_id, env_kwargs, cfg, state.run_seed())
+        try:
+            self.agent = make_agent(algo, cfg, self.collector.observation_space, self.collector.action_space)
+            if resuming:
+                check_compatible(state, self.collector, env_id)
+                self.agent.load_state_dict(state.agent)
+        except BaseException:
+            self.close_collector()
+            raise
+        if self.out is not None:
+            self.out.mkdir(parents=True, exist_ok=True)
+            write_config_toml(self.out / "config.toml", algo, env_id, env_kwargs, state.seed, cfg)
+        self.log = RunLog(self.out, tensorboard, append=resuming)
+        self.history = _EpisodeHistory()
+
+    def loop(self, budget: Budget, bar: tqdm, callback: Callable[[TrainState], bool | None] | None, callback_every: int) -> None:
+        state, agent = self.state, self.agent
+        per_collect = agent.rollout_len * self.cfg.num_envs
+        next_log, next_callback = state.steps + self.cfg.log_interval, state.steps + callback_every
+        last_log = (state.train_seconds, state.steps)
+        while True:
+            t0 = time.perf_counter()
+            rollout = self.collector.collect(agent.act, agent.rollout_len)
+            state.steps += per_collect
+            metrics = self._learn(rollout, budget.progress_remaining(state))
+            state.updates += 1
+            state.train_seconds += time.perf_counter() - t0
+            self._record_episodes(rollout.episodes, bar if budget.unit == "episodes" else None)
+            if budget.unit == "steps":
+                bar.update(per_collect)
+            if state.steps >= next_log:
+                next_log = state.steps + self.cfg.log_interval
+                self._log_metrics(metrics, last_log, bar)
+                last_log = (state.train_seconds, state.steps)
+            stop = budget.spent(state)
+            if callback is not None and (state.steps >= next_callback or stop):
+                next_callback = state.steps + callback_every
+                stop |= bool(callback(TrainState(agent, self.env_id, self.env_kwargs, state.steps, state.episodes,
+                                                 state.train_seconds, save_checkpoint=self.save)))
+            if stop:
+                return
+
+    def _learn(self, rollout, progress_remaining: float) -> dict[str, float]:
+        try:
+            return self.agent.learn(rollout, progress_remaining)
+        except RuntimeError as err:  # torch refuses an optimiser step of overflowing size
+            if "overflow" not in str(err):
+                raise
+            raise DivergenceError(f"training diverged at step {self.state.steps:,}: the optimiser step overflowed "
+                                  f"({err}); nothing was saved; try a smaller learning rate") from None
+
+    def _record_episodes(self, episodes: list[FinishedEpisode], bar: tqdm | None) -> None:
+        state = self.state
+        for episode in episodes:
+            state.episodes += 1
+            self.history.add(episode, state.steps)
+            self.log.episode(state.episodes, state.steps, episode.ret, episode.length, state.train_seconds)
+            if bar is not None:
+                bar.update(1)
+
+    def _log_metrics(self, metrics: dict[str, float], last_log: tuple[float, int], bar: tqdm) -> None:
+        """A metrics.csv / TensorBoard row: the last update's scalars, or what the agent
+        accumulated since the last row (the online agents), and the throughput since then.
+        A DivergenceError once a loss or a weight is not finite."""
+        state = self.state
+        sps = (state.steps - last_log[1]) / max(state.train_seconds - last_log[0], 1e-9)
+        metrics = {**metrics, **self.agent.flush_metrics()}
+        row = {"step": state.steps, "episodes": state.episodes, "time": state.train_seconds, "sps": sps, **metrics}
+        recent = self.history.recent_mean()
+        if recent is not None:
+            row["recent_return"] = recent
+        self.log.metrics(row)
+        check_finite(self.agent, metrics, state.steps)
+        bar.set_postfix(sps=f"{sps:.0f}", ret=f"{recent:.1f}" if recent is not None else "-", refresh=False)
+
+    def save(self, path: Path | None = None) -> Path | None:
+        """A full, resumable checkpoint (to `path`, else to the run directory's checkpoint.pt)."""
+        if path is None and self.out is None:
             return None
-        check_finite(agent, {}, counters["steps"])  # never a NaN checkpoint over a good one
-        counters["train_seconds"] = float(base_seconds + t_train)
-        return save_checkpoint(path or out / "checkpoint.pt", {
-            "algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "config": to_dict(cfg),
+        check_finite(self.agent, {}, self.state.steps)  # never a NaN checkpoint over a good one
+        col = self.collector
+        return save_checkpoint(path or self.out / "checkpoint.pt", {
+            "algo": self.algo, "env_id": self.env_id, "env_kwargs": self.env_kwargs, "config": to_dict(self.cfg),
             "observation_space": space_spec(col.observation_space), "action_space": space_spec(col.action_space),
-            "agent": agent.state_dict(), "counters": dict(counters),
+            "agent": self.agent.state_dict(), "counters": self.state.counters(),
         })
 
-    base_seconds = float(counters["train_seconds"])
-    diverged = False
-    try:
-        while not stop:
-            t0 = time.perf_counter()
-            rollout = col.collect(agent.act, agent.rollout_len)
-            counters["steps"] += per_collect
-            try:
-                metrics = agent.learn(rollout, remaining())
-            except RuntimeError as err:  # torch refuses an optimiser step of overflowing size
-                if "overflow" not in str(err):
-                    raise
-                raise DivergenceError(f"training diverged at step {counters['steps']:,}: the optimiser step overflowed "
-                                      f"({err}); nothing was saved; try a smaller learning rate") from None
-            counters["updates"] += 1
-            t_train += time.perf_counter() - t0
-            for ep in rollout.episodes:
-                counters["episodes"] += 1
-                ep_returns.append(ep.ret)
-                ep_lengths.append(ep.length)
-                ep_steps.append(counters["steps"])
-                recent.append(ep.ret)
-                log.episode(counters["episodes"], counters["steps"], ep.ret, ep.length, base_seconds + t_train)
-                if bar is not None and target_eps is not None:
-                    bar.update(1)
-            recent = recent[-100:]
-            if bar is not None and target_steps is not None:
-                bar.update(per_collect)
-            if counters["steps"] >= next_log:
-                next_log = counters["steps"] + cfg.log_interval
-                if hasattr(agent, "flush_metrics"):
-                    metrics = agent.flush_metrics()
-                sps = (counters["steps"] - last_log_step) / max(t_train - last_log_t, 1e-9)
-                last_log_t, last_log_step = t_train, counters["steps"]
-                row = {"step": counters["steps"], "episodes": counters["episodes"], "time": base_seconds + t_train, "sps": sps, **metrics}
-                if recent:
-                    row["recent_return"] = float(np.mean(recent))
-                log.metrics(row)
-                check_finite(agent, metrics, counters["steps"])
-                if bar is not None:
-                    bar.set_postfix(sps=f"{sps:.0f}", ret=f"{np.mean(recent):.1f}" if recent else "-", refresh=False)
-            if target_steps is not None and counters["steps"] >= target_steps:
-                stop = True
-            if target_eps is not None and counters["episodes"] >= target_eps:
-                stop = True
-            if callback is not None and (counters["steps"] >= next_cb or stop):
-                next_cb = counters["steps"] + callback_every
-                state = TrainState(agent, env_id, env_kwargs, counters["steps"], counters["episodes"], base_seconds + t_train,
-                                   save_checkpoint=save)
-                if callback(state):
-                    stop = True
-    except DivergenceError:
-        diverged = True
-        raise
-    finally:
-        ckpt_path = None if diverged else save()
-        if bar is not None:
-            bar.close()
-        log.close()
-        if collector is None:
-            col.close()
-    if target_eps is not None:  # vector envs may finish a few extra episodes in the last rollout
-        extra = counters["episodes"] - target_eps
-        if extra > 0:
-            del ep_returns[len(ep_returns) - extra:], ep_lengths[len(ep_lengths) - extra:], ep_steps[len(ep_steps) - extra:]
-    return TrainResult(ep_returns, ep_lengths, ep_steps, counters["steps"], counters["episodes"], base_seconds + t_train,
-                       ckpt_path, out, to_dict(cfg))
+    def result(self, budget: Budget, checkpoint: Path | None) -> TrainResult:
+        state, history = self.state, self.history
+        if budget.unit == "episodes" and state.episodes > budget.target:
+            history.drop_last(state.episodes - budget.target)  # vector envs may finish extra episodes in the last rollout
+        return TrainResult(history.returns, history.lengths, history.end_steps, state.steps, state.episodes,
+                           state.train_seconds, checkpoint, self.out, to_dict(self.cfg))
+
+    def close_collector(self) -> None:
+        if self.owns_collector:
+            self.collector.close()
+
+    def close(self) -> None:
+        self.log.close()
+        self.close_collector()
 
 
-def resume(out_dir: str | Path, *, steps: int | None = None, episodes: int | None = None, progress: bool = True,
-           tensorboard: bool = True, env_id: str | None = None) -> TrainResult:
-    """Continue the run in `out_dir` (its checkpoint.pt) for `steps` or `episodes` more.
-    `env_id` replaces the checkpoint's (e.g. the same id without a ``module:`` prefix, so
-    that no module named in the file is imported)."""
-    out = Path(out_dir)
-    ckpt = load_checkpoint(out / "checkpoint.pt" if out.is_dir() else out)
-    run_dir = out if out.is_dir() else out.parent
-    return train(env_id or ckpt["env_id"], ckpt["algo"], seed=int(ckpt["counters"].get("seed", 0)), steps=steps, episodes=episodes,
-                 out_dir=run_dir, config=make_config(ckpt["algo"], ckpt["config"]), env_kwargs=ckpt["env_kwargs"],
-                 progress=progress, tensorboard=tensorboard, _resume=ckpt)
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    return repr(v)
-
-
-def _write_config_toml(path: Path, algo: str, env_id: str, env_kwargs: dict, seed: int, cfg: CommonConfig) -> None:
-    lines = [f"# drivesim train --algo {algo} --env {env_id} --seed {seed}", f"# env_kwargs = {env_kwargs!r}", "# usable as --config"]
-    lines += [f"{k} = {_toml_value(v)}" for k, v in to_dict(cfg).items()]
-    path.write_text("\n".join(lines) + "\n")
-
-
-__all__ = ["train", "resume", "TrainResult", "TrainState", "CheckpointError", "DivergenceError"]
+__all__ = ["train", "resume", "Budget", "RunState", "TrainResult", "TrainState", "CheckpointError", "DivergenceError"]

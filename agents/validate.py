@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-ALGOS = ("ac", "hybrid-online", "hybrid", "ppo")
+from .config import ALGORITHMS, ONLINE_ALGORITHMS
 
 
 @dataclass(frozen=True)
@@ -55,7 +55,7 @@ def run_one(env_id: str, algo: str, seed: int, episodes: int, run_dir: str, eval
     return record
 
 
-def run_validation(out_dir: str | Path, seeds: int = 5, quick: bool = False, workers: int = 2, algos=ALGOS,
+def run_validation(out_dir: str | Path, seeds: int = 5, quick: bool = False, workers: int = 2, algos=ALGORITHMS,
                    env_ids: tuple[str, ...] | None = None, log: Callable[[str], None] = print, report_only: bool = False) -> Path:
     """Run (or complete: finished runs with a result.json are reused) the protocol and
     write out_dir/report.md with PNG plots. Returns the report path. With report_only,
@@ -87,7 +87,7 @@ def run_validation(out_dir: str | Path, seeds: int = 5, quick: bool = False, wor
                         records.append(rec)
                         continue
                 # online runs are the slow ones: start them first
-                cost = (p.episodes * (10 if algo in ("ac", "hybrid-online") else 1)) * (3 if "Mountain" in p.env_id else 1)
+                cost = (p.episodes * (10 if algo in ONLINE_ALGORITHMS else 1)) * (3 if "Mountain" in p.env_id else 1)
                 jobs.append((cost, (p.env_id, algo, seed, p.episodes, str(run_dir), eval_episodes)))
     jobs.sort(key=lambda j: -j[0])
     if jobs:
@@ -155,7 +155,7 @@ def write_report(out: Path, protocols, records: list[dict], seeds: int, quick: b
               "Final evaluation: the trained policy, deterministic, 100 episodes (seeds 1,000,000 + i).", ""]
     claims: dict[str, dict] = {}
     for p in protocols:
-        recs = {a: sorted([r for r in records if r["env_id"] == p.env_id and r["algo"] == a], key=lambda r: r["seed"]) for a in ALGOS}
+        recs = {a: sorted([r for r in records if r["env_id"] == p.env_id and r["algo"] == a], key=lambda r: r["seed"]) for a in ALGORITHMS}
         recs = {a: rs for a, rs in recs.items() if rs}
         if not recs:
             continue
@@ -224,7 +224,7 @@ def _claims(claims: dict, protocols) -> list[str]:
                     lines.append(f"- *Lower CV for the hybrid (\"consistent policy update\").* Mean block CV over the second half: "
                                  f"`ac` {_ms(cv_after(cp['ac'], half), '{:.2f}')} vs `{a}` {_ms(cv_after(cp[a], half), '{:.2f}')}.")
     if mc:
-        for a in ("ac", "hybrid-online", "hybrid", "ppo"):
+        for a in ALGORITHMS:
             if a not in mc:
                 continue
             s = mc[a]

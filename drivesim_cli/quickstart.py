@@ -24,13 +24,15 @@ DEFAULT_STEPS = 1_000_000  # the pretrained driver's recipe: the same seed repro
 
 
 def add_quickstart_parser(sub) -> None:
+    from agents import ALGORITHMS
+
     p = sub.add_parser("quickstart", help="the main job: train a driver, plot, evaluate, render",
                        description="Train the hybrid agent to drive (a few minutes on 2 cores), evaluate it on held-out "
                                    "tracks against the reference driver, plot its learning curve and render a lap.")
     p.add_argument("--out", default="runs/quickstart", help="output directory (default runs/quickstart)")
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"training budget in env steps (default {DEFAULT_STEPS:,})")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--algo", default="hybrid", choices=("hybrid", "ppo", "ac", "hybrid-online"))
+    p.add_argument("--algo", default="hybrid", choices=ALGORITHMS)
     p.add_argument("--env", default=DEFAULT_ENV, help=f"a drivesim env id (default {DEFAULT_ENV})")
     p.add_argument("--heldout", type=int, default=20, metavar="N", help="held-out tracks for evaluation (default 20)")
     p.add_argument("--eval-every", type=int, default=100_000, metavar="STEPS",

@@ -80,14 +80,13 @@ def add_regress_parser(subparsers) -> None:
 
 
 def _checkpoint_policy(path: str, env):
-    """Driver factory for a checkpoint (module level, so that worker processes can unpickle it)."""
-    from agents import load_policy
+    """Driver factory for a checkpoint (module level, so that worker processes can unpickle
+    it). The scenario's env must have the checkpoint's spaces: agents.check_compatible,
+    here in the CLI because scenarios never imports agents."""
+    import agents
 
-    policy = load_policy(path)
-    want = getattr(policy, "observation_space", None)
-    if want is not None and getattr(want, "shape", None) != env.observation_space.shape:
-        raise ValueError(f"checkpoint {path} expects observations of shape {want.shape}, "
-                         f"this scenario's env gives {env.observation_space.shape}")
+    policy = agents.load_policy(path)
+    agents.check_compatible(policy, env, env.spec.id)
     return policy
 
 

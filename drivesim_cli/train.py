@@ -11,8 +11,6 @@ from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir, writable_file
 from drivesim_cli.checks import seed as seed_type
 
-ALGOS = ("ac", "hybrid-online", "hybrid", "ppo")
-
 
 def _resolve_scenario(env_id: str, env_kwargs: dict | None) -> tuple[str, dict | None]:
     """``scenario:NAME`` -> the scenario's Gymnasium id and settings (``--env-kwargs`` on top)."""
@@ -46,12 +44,14 @@ def _budget(group: argparse.ArgumentParser) -> None:
 
 
 def add_train_parser(sub) -> None:
+    from agents import ALGORITHMS
+
     p = sub.add_parser("train", help="train an agent on a Gymnasium env",
                        description="Train an agent. The config is the algorithm's defaults, overlaid by --config FILE "
                                    "(or, without it, the tuned preset for the env if one ships), then by --set KEY=VALUE.")
     p.add_argument("--env", required=True, help="Gymnasium id (CartPole-v1, MountainCarContinuous-v0, drivesim/RandomTrack-v0, ...) "
                                                 "or scenario:NAME (see `drivesim scenarios`)")
-    p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
+    p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGORITHMS)}")
     p.add_argument("--seed", type=seed_type, default=0)
     _budget(p)
     p.add_argument("--out", required=True, help="run directory (checkpoint.pt, episodes.csv, metrics.csv, tb/, config.toml)")
@@ -75,8 +75,8 @@ def run_train(args) -> int:
     import agents
     from agents.config import parse_overrides, resolve_config, to_dict
 
-    if args.algo not in ALGOS:
-        raise CLIError(f"unknown algorithm {args.algo!r}; choose one of {', '.join(ALGOS)}")
+    if args.algo not in agents.ALGORITHMS:
+        raise CLIError(f"unknown algorithm {args.algo!r}; choose one of {', '.join(agents.ALGORITHMS)}")
     register_envs()
     args.env, scenario_kwargs = _resolve_scenario(args.env, _env_kwargs(args.env_kwargs))
     check_env(args.env)
@@ -274,19 +274,17 @@ def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args):
         env_id, kwargs = on_track(env_id, kwargs, args.track)
     env = make_env(env_id, kwargs)
     try:
-        _check_policy_spaces(policy, env, env_id)
+        _check_compatible(policy, env, env_id)
         episodes = [drive(env, policy, seed=args.seed + i)[0] for i in range(args.episodes)]
     finally:
         env.close()
     return env_id, kwargs, episodes
 
 
-def _check_policy_spaces(policy, env, env_id: str) -> None:
-    """The checkpoint's spaces must match the env's, as agents.evaluate checks them."""
-    from agents.checkpoint import CheckpointError, check_spaces, space_spec
+def _check_compatible(policy, env, env_id: str) -> None:
+    import agents
 
     try:
-        check_spaces({"observation_space": space_spec(policy.observation_space), "action_space": space_spec(policy.action_space),
-                      "env_id": policy.env_id}, env.observation_space, env.action_space, env_id)
-    except CheckpointError as err:
+        agents.check_compatible(policy, env, env_id)
+    except agents.CheckpointError as err:
         raise CLIError(str(err)) from None

@@ -8,32 +8,35 @@ from drivesim_cli import CLIError
 
 
 def add_validate_parser(sub) -> None:
+    from agents import ALGORITHMS
+
     p = sub.add_parser("validate", help="the seed paper's protocol on CartPole and MountainCarContinuous",
                        description="CartPole-v1 (1000 episodes, blocks of 100) and MountainCarContinuous-v0 (200 episodes, "
-                                   "blocks of 20) for ac, hybrid-online, hybrid and ppo over N seeds, seeds in parallel processes; "
+                                   f"blocks of 20) for {', '.join(ALGORITHMS)} over N seeds, seeds in parallel processes; "
                                    "writes DIR/report.md with block tables, solved episodes, a final 100-episode deterministic "
                                    "evaluation and PNG plots. Finished runs in DIR are reused, so an interrupted run can be completed.")
     p.add_argument("--out", required=True, help="output directory (report.md, *.png, runs/)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per algorithm (default 5, or 2 with --quick)")
     p.add_argument("--quick", action="store_true", help="a minutes-long smoke version (short budgets, 10-episode evaluation)")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes (default: min(2, cores))")
-    p.add_argument("--algos", default="ac,hybrid-online,hybrid,ppo", help="comma-separated subset of the algorithms")
+    p.add_argument("--algos", default=",".join(ALGORITHMS), help="comma-separated subset of the algorithms")
     p.add_argument("--envs", default="CartPole-v1,MountainCarContinuous-v0", help="comma-separated subset of the two envs")
     p.add_argument("--report-only", action="store_true", help="train nothing: write the report from the finished runs in DIR")
     p.set_defaults(func=run_validate)
 
 
 def run_validate(args) -> int:
-    from agents.validate import ALGOS, PAPER, run_validation
+    from agents import ALGORITHMS
+    from agents.validate import PAPER, run_validation
 
     if args.seeds is None:
         args.seeds = 2 if args.quick else 5
     if args.seeds <= 0 or args.workers <= 0:
         raise CLIError("--seeds and --workers must be positive")
     algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())
-    bad = [a for a in algos if a not in ALGOS]
+    bad = [a for a in algos if a not in ALGORITHMS]
     if bad:
-        raise CLIError(f"unknown algorithm {bad[0]!r}; choose from {', '.join(ALGOS)}")
+        raise CLIError(f"unknown algorithm {bad[0]!r}; choose from {', '.join(ALGORITHMS)}")
     envs = tuple(e.strip() for e in args.envs.split(",") if e.strip())
     known = {p.env_id for p in PAPER}
     bad = [e for e in envs if e not in known]

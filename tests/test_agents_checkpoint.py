@@ -7,7 +7,7 @@ import torch
 
 import agents
 from agents import CheckpointError
-from agents.evaluate import Policy
+from agents import DeterministicPolicy
 
 
 def _train(tmp_path, algo="hybrid", env="CartPole-v1", steps=2048, **kw):
@@ -59,6 +59,19 @@ def test_resume_continues_the_run(tmp_path):
     assert lines[0].startswith("episode") and len(lines) == 1 + r2.episodes  # appended, one header
 
 
+def test_a_resumed_run_continues_its_budget_schedule_and_counters(tmp_path):
+    fresh = agents.Budget.for_run(steps=1000, episodes=None, state=agents.RunState())
+    assert (fresh.target, fresh.progress_remaining(agents.RunState(steps=250))) == (1000, 0.75)
+    r1, _ = _train(tmp_path, steps=2048)
+    state = agents.RunState.from_checkpoint(agents.load_checkpoint(tmp_path))
+    assert (state.seed, state.steps, state.episodes) == (1, r1.steps, r1.episodes) and state.updates > 0
+    more = agents.Budget.for_run(steps=2048, episodes=None, state=state)
+    assert more.target == 4096 and more.progress_remaining(state) == 0.5  # the schedules go on, they do not restart
+    assert state.run_seed() != state.seed  # a resumed run does not replay the random streams of its start
+    with pytest.raises(agents.ConfigError, match="exactly one budget"):
+        agents.Budget.for_run(steps=10, episodes=10, state=state)
+
+
 def test_corrupt_checkpoint_is_a_clear_error(tmp_path):
     r, _ = _train(tmp_path)
     data = r.checkpoint.read_bytes()
@@ -97,7 +110,7 @@ def test_mismatched_env_is_a_clear_error(tmp_path):
     with pytest.raises(CheckpointError, match="observation space .* does not match"):
         agents.evaluate(policy, episodes=1, env_id="MountainCarContinuous-v0")
     # a policy claiming 3 actions against CartPole's 2
-    three = Policy(policy.actor, policy.obs_norm, policy.observation_space, gym.spaces.Discrete(3), policy.env_id, policy.env_kwargs)
+    three = DeterministicPolicy(policy.actor, policy.obs_norm, policy.observation_space, gym.spaces.Discrete(3), policy.env_id, policy.env_kwargs)
     with pytest.raises(CheckpointError, match="action space .* does not match"):
         agents.evaluate(three, episodes=1)
 

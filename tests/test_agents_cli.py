@@ -58,3 +58,21 @@ def test_bad_checkpoint_is_a_clean_error(tmp_path, capsys):
                  "--no-tensorboard", "--set", "n_steps=32"]) == 0
     code, _, err = run(capsys, "eval", "--checkpoint", str(out), "--episodes", "1", "--env", "Pendulum-v1")
     assert code == 2 and "does not match" in err
+
+
+def test_eval_and_regress_refuse_a_checkpoint_made_for_other_spaces(tmp_path, capsys):
+    import gymnasium as gym
+
+    import agents
+    import drivesim  # noqa: F401  (registers the ids)
+    from drivesim_cli.regress import _checkpoint_policy
+
+    out = tmp_path / "run"
+    assert main(["train", "--env", "CartPole-v1", "--algo", "ppo", "--steps", "256", "--out", str(out), "--no-progress",
+                 "--no-tensorboard", "--set", "n_steps=32"]) == 0
+    code, _, err = run(capsys, "eval", "--checkpoint", str(out), "--episodes", "1", "--env", "drivesim/Track-v0")
+    assert code == 2 and "observation space Box(shape=(4,)) does not match env 'drivesim/Track-v0'" in err
+    env = gym.make("drivesim/Track-v0")
+    with pytest.raises(agents.CheckpointError, match="does not match env 'drivesim/Track-v0'.*trained on 'CartPole-v1'"):
+        _checkpoint_policy(str(out / "checkpoint.pt"), env)
+    env.close()

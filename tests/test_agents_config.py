@@ -1,14 +1,36 @@
 """Typed configs: TOML, overrides, presets, and errors that name the key."""
 
+import inspect
+
 import pytest
 
+import agents
 from agents.config import (ACConfig, ConfigError, HybridConfig, PPOConfig, load_toml, make_config, parse_overrides,
                            preset_path, resolve_config)
 
 
 def test_defaults_are_valid_for_every_algorithm():
-    for algo in ("ac", "hybrid-online", "hybrid", "ppo"):
+    for algo in agents.ALGORITHMS:
         make_config(algo).validate()
+
+
+def test_the_algorithm_names_are_one_list():
+    from agents.algorithms import AGENT_CLASSES
+    from agents.validate import run_validation
+    from drivesim_cli import build_parser
+
+    assert agents.ALGORITHMS == ("ac", "hybrid-online", "hybrid", "ppo")
+    assert tuple(AGENT_CLASSES) == agents.ALGORITHMS
+    assert all(cls.config_class.algo == algo for algo, cls in AGENT_CLASSES.items())
+    assert inspect.signature(run_validation).parameters["algos"].default == agents.ALGORITHMS
+
+    def option(command, flag):
+        sub = next(a for a in build_parser(command)._actions if a.dest == "command").choices[command]
+        return next(a for a in sub._actions if flag in a.option_strings)
+
+    assert tuple(option("quickstart", "--algo").choices) == agents.ALGORITHMS
+    assert option("validate", "--algos").default == ",".join(agents.ALGORITHMS)
+    assert ", ".join(agents.ALGORITHMS) in option("train", "--algo").help
 
 
 def test_unknown_algorithm():

@@ -2,23 +2,27 @@
 
 import numpy as np
 import pytest
+import torch
 
 import agents
 
 
 @pytest.mark.parametrize("algo,env,steps", [("hybrid", "CartPole-v1", 3000), ("ac", "CartPole-v1", 400),
                                             ("ppo", "MountainCarContinuous-v0", 2048), ("hybrid-online", "Pendulum-v1", 400)])
-def test_same_seed_same_returns(algo, env, steps):
-    overrides = {"exploration": "gsde", "num_envs": 2} if env.startswith("Mountain") else None
-    if env.startswith("Mountain"):
-        overrides.update(n_steps=256, batch_size=64)
-    runs = [agents.train(env, algo, seed=7, steps=steps, progress=False, tensorboard=False, overrides=overrides) for _ in range(2)]
-    a, b = runs
-    assert len(a.episode_returns) > 0 or env.startswith(("Mountain", "Pendulum"))
+def test_same_seed_same_run(tmp_path, algo, env, steps):
+    overrides = {"exploration": "gsde", "num_envs": 2, "n_steps": 256, "batch_size": 64} if env.startswith("Mountain") else None
+
+    def run(name, seed):
+        r = agents.train(env, algo, seed=seed, steps=steps, out_dir=tmp_path / name, progress=False, tensorboard=False,
+                         overrides=overrides)
+        return r, agents.load_checkpoint(r.checkpoint)["agent"]["actor"]
+
+    (a, actor_a), (b, actor_b), (other, actor_other) = run("a", 7), run("b", 7), run("other", 8)
+    assert a.episode_returns, "every budget finishes episodes, so that the returns are compared"
     assert a.episode_returns == b.episode_returns
-    other = agents.train(env, algo, seed=8, steps=steps, progress=False, tensorboard=False, overrides=overrides)
-    if a.episode_returns:
-        assert other.episode_returns != a.episode_returns
+    assert all(torch.equal(actor_a[k], actor_b[k]) for k in actor_a)
+    assert other.episode_returns != a.episode_returns
+    assert any(not torch.equal(actor_a[k], actor_other[k]) for k in actor_a)
 
 
 @pytest.mark.slow

@@ -2,25 +2,18 @@
 
 from __future__ import annotations
 
-from ..config import ConfigError
+from ..config import config_class
 from .base import Agent
-from .batched import HybridAgent, PPOAgent
-from .online import ACAgent, HybridOnlineAgent
+from .batched import BatchedAgent, HybridAgent, PPOAgent
+from .online import ACAgent, HybridOnlineAgent, OnlineAgent
 
-AGENT_CLASSES: dict[str, type[Agent]] = {
-    "ac": ACAgent,
-    "hybrid-online": HybridOnlineAgent,
-    "hybrid": HybridAgent,
-    "ppo": PPOAgent,
-}
+# each agent class names its config class, which carries the algorithm's name (in ALGORITHMS' order)
+AGENT_CLASSES: dict[str, type[Agent]] = {cls.config_class.algo: cls for cls in (ACAgent, HybridOnlineAgent, HybridAgent, PPOAgent)}
 
 
 def make_agent(algo: str, cfg, observation_space, action_space) -> Agent:
-    try:
-        cls = AGENT_CLASSES[algo]
-    except KeyError:
-        raise ConfigError(f"unknown algorithm {algo!r}; choose one of {', '.join(AGENT_CLASSES)}") from None
-    return cls(cfg, observation_space, action_space)
+    config_class(algo)  # an unknown name is a ConfigError listing ALGORITHMS
+    return AGENT_CLASSES[algo](cfg, observation_space, action_space)
 
 
-__all__ = ["AGENT_CLASSES", "Agent", "make_agent", "ACAgent", "HybridOnlineAgent", "HybridAgent", "PPOAgent"]
+__all__ = ["AGENT_CLASSES", "Agent", "make_agent", "BatchedAgent", "OnlineAgent", "ACAgent", "HybridOnlineAgent", "HybridAgent", "PPOAgent"]

@@ -16,10 +16,15 @@ from ..policies import Actor
 
 class Agent:
     """Base class. Subclasses set `rollout_len` (steps per env per collect) and implement
-    `learn(rollout, progress_remaining) -> dict of scalars` and `_modules()`."""
+    `learn(rollout, progress_remaining) -> dict of scalars` and `_modules()`; an agent
+    that accumulates its scalars over many updates returns them from `flush_metrics`."""
 
-    algo: str = ""
+    config_class: type[CommonConfig] = CommonConfig
     rollout_len: int = 1
+
+    @property
+    def algo(self) -> str:
+        return self.config_class.algo
 
     def __init__(self, cfg: CommonConfig, observation_space: gym.spaces.Box, action_space: gym.Space):
         self.cfg = cfg
@@ -84,6 +89,16 @@ class Agent:
     def deterministic(self, obs: np.ndarray) -> np.ndarray:
         d = self.actor.dist(torch.from_numpy(self.obs_norm(obs)))
         return self.to_env(d.mode().numpy())
+
+    def flush_metrics(self) -> dict[str, float]:
+        """Scalars accumulated since the last call (the trainer calls it when it logs)."""
+        return {}
+
+    def exploration_metrics(self) -> dict[str, float]:
+        """The mean action std of a continuous policy (nothing for a discrete one)."""
+        if self.discrete:
+            return {}
+        return {"action_std": float(self.actor.log_std.detach().exp().mean())}
 
     def scale_rewards(self, rollout) -> np.ndarray:
         out = np.zeros_like(rollout.rewards)

@@ -1,13 +1,19 @@
 """The rollout-based algorithms: `hybrid` (eq. 21 batched) and `ppo` (PPO-clip).
 
 One update = one rollout of n_steps x num_envs transitions collected with theta_old, then
-n_epochs passes of shuffled minibatches. The only difference between the two is the
-policy objective (see agents/objectives.py) and, for the hybrid, the choice of critic and
-multiplier:
+n_epochs passes of shuffled minibatches. `BatchedAgent.learn` is that loop; the two
+algorithms differ only in the methods they override, as agents/objectives.py shows them:
+
+    method                  HybridAgent                              PPOAgent
+    multiplier              cfg.multiplier: q_hat, q_hat - V,        A = q_hat - V
+                            or (q_hat - V) standardised per minibatch (standardised if norm_adv)
+    policy_loss             log clip(rho) * m             (eq. 21)   min(rho A, clip(rho) A)  (eq. 20)
+    value_loss              0.5 (pred - target)^2                    the same, or clipped around the
+                                                                     rollout's prediction (clip_vloss)
+    critic (cfg.critic)     'v' or 'q'                               'v'
 
     critic 'v': V(s) by GAE targets;      q_hat = GAE return (A + V)
     critic 'q': q(s,a) by SARSA TD(0);    q_hat = q_w(s,a),  V(s) = E_pi q_w(s,.)
-    multiplier 'q': q_hat (eq. 21)   'q-v': q_hat - V   'normalized': (q_hat - V) standardised
 """
 
 from __future__ import annotations
@@ -22,18 +28,20 @@ from ..objectives import hybrid_loss, ppo_clip_loss, ratio_diagnostics
 from ..policies import QCritic, ValueCritic
 from .base import Agent, schedule
 
+STAT_KEYS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
+
 
 class BatchedAgent(Agent):
+    """The rollout/epochs/minibatches loop with a state-value critic and GAE. Subclasses
+    give `multiplier`, `standardize_multiplier` and `policy_loss`, and may override
+    `value_loss` and the critic (`make_critic`, `critic_targets`, `critic_prediction`)."""
+
     cfg: BatchedConfig
 
     def __init__(self, cfg: BatchedConfig, observation_space, action_space):
         super().__init__(cfg, observation_space, action_space)
         self.rollout_len = cfg.n_steps
-        self.critic_kind = getattr(cfg, "critic", "v")
-        if self.critic_kind == "q":
-            self.critic: nn.Module = QCritic(self.obs_dim, action_space, cfg.hidden_sizes, cfg.activation, cfg.ortho_init)
-        else:
-            self.critic = ValueCritic(self.obs_dim, cfg.hidden_sizes, cfg.activation, cfg.ortho_init)
+        self.critic = self.make_critic()
         self.params = list(self.actor.parameters()) + list(self.critic.parameters())
         self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr, eps=cfg.adam_eps, foreach=True)
         self.lr_schedule = schedule(cfg.lr_schedule, cfg.lr)
@@ -42,46 +50,68 @@ class BatchedAgent(Agent):
     def _modules(self):
         return {"actor": self.actor, "critic": self.critic, "optimizer": self.optimizer}
 
-    # ----- targets ------------------------------------------------------------------
-    @torch.no_grad()
-    def _targets(self, rollout, obs_n, next_obs_n, rewards):
-        """Returns per-sample (critic target, multiplier before normalisation, critic
-        prediction at collection) as flat arrays."""
-        T, N = rewards.shape
+    # ----- what the algorithms choose ---------------------------------------------------
+    def multiplier(self, q_hat: np.ndarray, baseline: np.ndarray) -> np.ndarray:
+        """What multiplies the policy term, per sample, from the action value q_hat and
+        the baseline V(s) (before any per-minibatch standardisation)."""
+        raise NotImplementedError
+
+    @property
+    def standardize_multiplier(self) -> bool:
+        """Standardise the multiplier per minibatch."""
+        raise NotImplementedError
+
+    def policy_loss(self, logp: torch.Tensor, logp_old: torch.Tensor, multiplier: torch.Tensor, clip_eps: float) -> torch.Tensor:
+        raise NotImplementedError
+
+    def value_loss(self, pred: torch.Tensor, target: torch.Tensor, pred_old: torch.Tensor, clip_eps: float) -> torch.Tensor:
+        """The critic's regression loss; `pred_old` is its prediction at collection."""
+        return 0.5 * ((pred - target) ** 2).mean()
+
+    # ----- the critic: V(s) by GAE (the hybrid may choose q(s,a) instead) ---------------
+    def make_critic(self) -> nn.Module:
         cfg = self.cfg
-        o = torch.from_numpy(obs_n.reshape(T * N, -1))
-        no = torch.from_numpy(next_obs_n.reshape(T * N, -1))
-        if self.critic_kind == "v":
-            values = self.critic(o).numpy().reshape(T, N)
-            next_values = self.critic(no).numpy().reshape(T, N)
-            adv, returns = gae(rewards, values, next_values, rollout.terminated.astype(np.float32), rollout.dones.astype(np.float32), cfg.gamma, cfg.gae_lambda)
-            q_hat, baseline, pred = returns, values, values
-        else:
-            acts = torch.from_numpy(rollout.actions.reshape(T * N, *rollout.actions.shape[2:]))
-            env_acts = self.to_env_torch(acts)
-            q_sa = self.critic(o, env_acts).numpy().reshape(T, N)
-            # SARSA: a_{t+1} is the action the rollout took next; where the episode ended
-            # (a truncation still bootstraps) or the rollout ends, a' ~ pi(.|s_{t+1}).
-            next_act = self.actor.dist(no).sample().reshape(T, N, *rollout.actions.shape[2:])
-            cont = torch.from_numpy(~rollout.dones[:-1])
-            next_act[:-1][cont] = torch.from_numpy(rollout.actions[1:])[cont].to(next_act.dtype)
-            next_q = self.critic(no, self.to_env_torch(next_act.reshape(T * N, *rollout.actions.shape[2:]))).numpy().reshape(T, N)
-            returns = td0_targets(rewards, next_q, rollout.terminated.astype(np.float32), cfg.gamma)
-            baseline = self.critic.expected(o, self.actor, self.to_env_torch).numpy().reshape(T, N)
-            q_hat, pred = q_sa, q_sa
-        if self.algo == "ppo":
-            mult = q_hat - baseline
-        else:
-            mult = q_hat if cfg.multiplier == "q" else q_hat - baseline
-        return returns.reshape(-1), mult.reshape(-1).astype(np.float32), pred.reshape(-1)
+        return ValueCritic(self.obs_dim, cfg.hidden_sizes, cfg.activation, cfg.ortho_init)
+
+    @torch.no_grad()
+    def critic_targets(self, rollout, obs_n, next_obs_n, rewards):
+        """(critic target, q_hat, baseline V(s), critic prediction at collection), each (T, N)."""
+        T, N = rewards.shape
+        values = self.critic(torch.from_numpy(obs_n.reshape(T * N, -1))).numpy().reshape(T, N)
+        next_values = self.critic(torch.from_numpy(next_obs_n.reshape(T * N, -1))).numpy().reshape(T, N)
+        _, returns = gae(rewards, values, next_values, rollout.terminated.astype(np.float32), rollout.dones.astype(np.float32),
+                         self.cfg.gamma, self.cfg.gae_lambda)
+        return returns, returns, values, values
+
+    def critic_prediction(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.critic(obs)
 
     # ----- one update ---------------------------------------------------------------
     def learn(self, rollout, progress_remaining: float) -> dict[str, float]:
         cfg = self.cfg
+        batch, returns, pred = self._rollout_batch(rollout)
+        lr = self.lr_schedule(progress_remaining)
+        clip_eps = max(self.clip_schedule(progress_remaining), 1e-3)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        stats: dict[str, list[float]] = {k: [] for k in STAT_KEYS}
+        for _epoch in range(cfg.n_epochs):
+            if not self._epoch(batch, clip_eps, stats):
+                break
+        out = {k: float(np.mean(v)) for k, v in stats.items()}
+        out["explained_variance"] = explained_variance(pred, returns)
+        out["lr"] = lr
+        out["clip_eps"] = clip_eps
+        return {**out, **self.exploration_metrics()}
+
+    def _rollout_batch(self, rollout):
+        """The flat training batch of a rollout, with the critic's targets and predictions."""
         obs_n = rollout.extras["obs_n"]
         next_obs_n = self.normalized_next_obs(rollout, obs_n)
         rewards = self.scale_rewards(rollout)
-        returns, mult, pred = self._targets(rollout, obs_n, next_obs_n, rewards)
+        returns, q_hat, baseline, pred = self.critic_targets(rollout, obs_n, next_obs_n, rewards)
+        returns, pred = returns.reshape(-1), pred.reshape(-1)
+        mult = self.multiplier(q_hat, baseline).reshape(-1).astype(np.float32)
         T, N = rewards.shape
         batch = {
             "obs": torch.from_numpy(obs_n.reshape(T * N, -1)),
@@ -91,63 +121,108 @@ class BatchedAgent(Agent):
             "returns": torch.from_numpy(returns),
             "pred_old": torch.from_numpy(pred.astype(np.float32)),
         }
-        lr = self.lr_schedule(progress_remaining)
-        clip_eps = max(self.clip_schedule(progress_remaining), 1e-3)
-        for group in self.optimizer.param_groups:
-            group["lr"] = lr
-        normalize = (self.algo == "ppo" and cfg.norm_adv) or (self.algo == "hybrid" and cfg.multiplier == "normalized")
-        stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [], "clipfrac": []}
-        stop = False
-        for _epoch in range(cfg.n_epochs):
-            for mb in minibatches(batch, cfg.batch_size):
-                d = self.actor.dist(mb["obs"])
-                logp = d.log_prob(mb["actions"])
-                m = mb["mult"]
-                if normalize and len(m) > 1:
-                    m = (m - m.mean()) / (m.std() + 1e-8)
-                if self.algo == "ppo":
-                    pg_loss = ppo_clip_loss(logp, mb["logp_old"], m, clip_eps)
-                else:
-                    pg_loss = hybrid_loss(logp, mb["logp_old"], m, clip_eps)
-                entropy = d.entropy().mean()
-                if self.critic_kind == "q":
-                    acts = self.to_env_torch(mb["actions"])
-                    v = self.critic(mb["obs"], acts)
-                else:
-                    v = self.critic(mb["obs"])
-                if self.algo == "ppo" and cfg.clip_vloss:
-                    v_clipped = mb["pred_old"] + torch.clamp(v - mb["pred_old"], -clip_eps, clip_eps)
-                    v_loss = 0.5 * torch.max((v - mb["returns"]) ** 2, (v_clipped - mb["returns"]) ** 2).mean()
-                else:
-                    v_loss = 0.5 * ((v - mb["returns"]) ** 2).mean()
-                loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
-                self.optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if cfg.max_grad_norm > 0:
-                    nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
-                self.optimizer.step()
-                kl, cf = ratio_diagnostics(logp.detach(), mb["logp_old"], clip_eps)
-                for k, val in (("policy_loss", pg_loss.item()), ("value_loss", v_loss.item()), ("entropy", entropy.item()), ("approx_kl", kl), ("clipfrac", cf)):
-                    stats[k].append(val)
-                if cfg.target_kl > 0 and kl > 1.5 * cfg.target_kl:
-                    stop = True
-                    break
-            if stop:
-                break
-        out = {k: float(np.mean(v)) for k, v in stats.items()}
-        out["explained_variance"] = explained_variance(pred, returns)
-        out["lr"] = lr
-        out["clip_eps"] = clip_eps
-        if not self.discrete:
-            out["action_std"] = float(self.actor.log_std.detach().exp().mean())
-        return out
+        return batch, returns, pred
+
+    def _epoch(self, batch: dict[str, torch.Tensor], clip_eps: float, stats: dict[str, list[float]]) -> bool:
+        """One pass of minibatch steps over the rollout; False if approx KL stopped it early."""
+        target_kl = self.cfg.target_kl
+        for mb in minibatches(batch, self.cfg.batch_size):
+            kl = self._minibatch_step(mb, clip_eps, stats)
+            if target_kl > 0 and kl > 1.5 * target_kl:
+                return False
+        return True
+
+    def _minibatch_step(self, mb: dict[str, torch.Tensor], clip_eps: float, stats: dict[str, list[float]]) -> float:
+        """One gradient step; appends its scalars to `stats` and returns its approx KL."""
+        cfg = self.cfg
+        d = self.actor.dist(mb["obs"])
+        logp = d.log_prob(mb["actions"])
+        m = mb["mult"]
+        if self.standardize_multiplier and len(m) > 1:
+            m = (m - m.mean()) / (m.std() + 1e-8)
+        pg_loss = self.policy_loss(logp, mb["logp_old"], m, clip_eps)
+        entropy = d.entropy().mean()
+        v_loss = self.value_loss(self.critic_prediction(mb["obs"], mb["actions"]), mb["returns"], mb["pred_old"], clip_eps)
+        loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.max_grad_norm > 0:
+            nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
+        self.optimizer.step()
+        kl, cf = ratio_diagnostics(logp.detach(), mb["logp_old"], clip_eps)
+        for k, val in zip(STAT_KEYS, (pg_loss.item(), v_loss.item(), entropy.item(), kl, cf)):
+            stats[k].append(val)
+        return kl
 
 
 class HybridAgent(BatchedAgent):
-    algo = "hybrid"
+    """eq. 21 batched: theta_old is the policy that collected the rollout; the critic is
+    V(s) by GAE or, as in the paper, q(s,a) by SARSA TD(0)."""
+
+    config_class = HybridConfig
     cfg: HybridConfig
+
+    def multiplier(self, q_hat, baseline):
+        return q_hat if self.cfg.multiplier == "q" else q_hat - baseline
+
+    @property
+    def standardize_multiplier(self) -> bool:
+        return self.cfg.multiplier == "normalized"
+
+    def policy_loss(self, logp, logp_old, multiplier, clip_eps):
+        return hybrid_loss(logp, logp_old, multiplier, clip_eps)
+
+    # ----- critic 'q': q_w(s,a) by SARSA TD(0) ----------------------------------------
+    def make_critic(self) -> nn.Module:
+        cfg = self.cfg
+        if cfg.critic == "q":
+            return QCritic(self.obs_dim, self.action_space, cfg.hidden_sizes, cfg.activation, cfg.ortho_init)
+        return super().make_critic()
+
+    @torch.no_grad()
+    def critic_targets(self, rollout, obs_n, next_obs_n, rewards):
+        if self.cfg.critic != "q":
+            return super().critic_targets(rollout, obs_n, next_obs_n, rewards)
+        T, N = rewards.shape
+        action_shape = rollout.actions.shape[2:]
+        o = torch.from_numpy(obs_n.reshape(T * N, -1))
+        no = torch.from_numpy(next_obs_n.reshape(T * N, -1))
+        acts = torch.from_numpy(rollout.actions.reshape(T * N, *action_shape))
+        q_sa = self.critic(o, self.to_env_torch(acts)).numpy().reshape(T, N)
+        # SARSA: a_{t+1} is the action the rollout took next; where the episode ended
+        # (a truncation still bootstraps) or the rollout ends, a' ~ pi(.|s_{t+1}).
+        next_act = self.actor.dist(no).sample().reshape(T, N, *action_shape)
+        cont = torch.from_numpy(~rollout.dones[:-1])
+        next_act[:-1][cont] = torch.from_numpy(rollout.actions[1:])[cont].to(next_act.dtype)
+        next_q = self.critic(no, self.to_env_torch(next_act.reshape(T * N, *action_shape))).numpy().reshape(T, N)
+        returns = td0_targets(rewards, next_q, rollout.terminated.astype(np.float32), self.cfg.gamma)
+        baseline = self.critic.expected(o, self.actor, self.to_env_torch).numpy().reshape(T, N)
+        return returns, q_sa, baseline, q_sa
+
+    def critic_prediction(self, obs, actions):
+        if self.cfg.critic == "q":
+            return self.critic(obs, self.to_env_torch(actions))
+        return super().critic_prediction(obs, actions)
 
 
 class PPOAgent(BatchedAgent):
-    algo = "ppo"
+    """PPO-clip (eq. 20) on the GAE advantage, as CleanRL / SB3 implement it."""
+
+    config_class = PPOConfig
     cfg: PPOConfig
+
+    def multiplier(self, q_hat, baseline):
+        return q_hat - baseline
+
+    @property
+    def standardize_multiplier(self) -> bool:
+        return self.cfg.norm_adv
+
+    def policy_loss(self, logp, logp_old, multiplier, clip_eps):
+        return ppo_clip_loss(logp, logp_old, multiplier, clip_eps)
+
+    def value_loss(self, pred, target, pred_old, clip_eps):
+        if not self.cfg.clip_vloss:
+            return super().value_loss(pred, target, pred_old, clip_eps)
+        pred_clipped = pred_old + torch.clamp(pred - pred_old, -clip_eps, clip_eps)
+        return 0.5 * torch.max((pred - target) ** 2, (pred_clipped - target) ** 2).mean()

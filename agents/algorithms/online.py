@@ -6,6 +6,13 @@ actor one update behind). Both use the SARSA action-value critic
 
 with q_w(s',a') = 0 only when s' is terminal (a time-limit truncation bootstraps), and a'
 is the action actually taken next (SARSA): it is cached and returned by the next `act`.
+
+`OnlineAgent.learn` is that step. Like the batched agents (agents/algorithms/batched.py)
+it calls `multiplier`, `value_loss` and `policy_loss`; the two algorithms differ only in
+`policy_loss`, as agents/objectives.py shows them:
+
+    ACAgent              log pi(a|s) * q                        (eq. 16)
+    HybridOnlineAgent    log clip(pi/pi_old, 1-eps, 1+eps) * q  (eq. 21), pi_old one update behind
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..buffers import explained_variance
 from ..config import ACConfig, HybridOnlineConfig
 from ..objectives import hybrid_loss, ratio_diagnostics, vanilla_ac_loss
 from ..policies import Actor, QCritic
@@ -55,10 +63,25 @@ class OnlineAgent(Agent):
                 a[keep] = self._next_action[keep]
         return a, self.to_env(a), {"obs_n": obs_n}
 
-    def actor_loss(self, obs: torch.Tensor, actions: torch.Tensor, multiplier: torch.Tensor):
-        """(loss, logp) for the actor; the subclasses differ only here."""
+    # ----- what the algorithms choose ---------------------------------------------------
+    @torch.no_grad()
+    def multiplier(self, obs: torch.Tensor, q_sa: torch.Tensor) -> torch.Tensor:
+        """What multiplies the policy term: q_w(s,a) (eq. 16), or q_w(s,a) - E_pi q_w(s,.)
+        with multiplier 'q-v'; from the critic before this step's update."""
+        mult = q_sa.detach()
+        if self.cfg.multiplier == "q-v":
+            mult = mult - self.critic.expected(obs, self.actor, self.to_env_torch)
+        return mult
+
+    def policy_loss(self, obs: torch.Tensor, actions: torch.Tensor, multiplier: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+        """(loss, diagnostics) of the actor; the two online algorithms differ only here."""
         raise NotImplementedError
 
+    def value_loss(self, q_sa: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The SARSA TD(0) loss of the action-value critic."""
+        return 0.5 * ((target - q_sa) ** 2).mean()
+
+    # ----- one update per env step --------------------------------------------------
     def learn(self, rollout, progress_remaining: float) -> dict[str, float]:
         cfg = self.cfg
         s = torch.from_numpy(rollout.extras["obs_n"][0])
@@ -66,22 +89,15 @@ class OnlineAgent(Agent):
         r = torch.from_numpy(self.scale_rewards(rollout)[0])
         term = torch.from_numpy(rollout.terminated[0].astype(np.float32))
         s_next = torch.from_numpy(self.obs_norm(rollout.next_obs[0]))
-        # a' ~ pi(.|s'), with the env's current gSDE noise; reused as the next action.
-        a_next, _ = self.sample_actions(s_next)
-        self._noise_age -= 1  # that draw was not an env step
-        self._next_action = a_next.numpy()
-        self._next_valid = ~rollout.dones[0]
+        a_next = self._draw_next_action(s_next, rollout.dones[0])
         n = len(s)
         # q(s,a) and q(s',a') in one forward pass; only q(s,a) is trained
         q_both = self.critic(torch.cat([s, s_next]), self.to_env_torch(torch.cat([a, a_next])))
         q_sa, q_next = q_both[:n], q_both[n:].detach()
         target = r + cfg.gamma * (1.0 - term) * q_next
-        with torch.no_grad():  # the multiplier uses the critic before this step's update
-            mult = q_sa.detach()
-            if cfg.multiplier == "q-v":
-                mult = mult - self.critic.expected(s, self.actor, self.to_env_torch)
-        critic_loss = 0.5 * ((target - q_sa) ** 2).mean()
-        pg_loss, logp, extra = self.actor_loss(s, a, mult)
+        mult = self.multiplier(s, q_sa)
+        critic_loss = self.value_loss(q_sa, target)
+        pg_loss, diagnostics = self.policy_loss(s, a, mult)
         entropy = self.actor.dist(s).entropy().mean() if cfg.ent_coef else torch.zeros(())
         # Both steps from the same (s, a, r, s', a'), as section 4.1 computes both deltas
         # before applying them; the graphs are disjoint, so one backward serves both.
@@ -94,16 +110,29 @@ class OnlineAgent(Agent):
             nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.max_grad_norm)
         self.before_actor_step()
         self.optimizer.step()
-
-        acc = self._acc
-        for k, v in (("policy_loss", pg_loss.item()), ("value_loss", critic_loss.item()), ("q", q_sa.mean().item()), *extra.items()):
-            acc.setdefault(k, []).append(v)
-        acc.setdefault("_pred", []).extend(q_sa.detach().numpy().tolist())
-        acc.setdefault("_target", []).extend(target.numpy().tolist())
+        self._accumulate({"policy_loss": pg_loss.item(), "value_loss": critic_loss.item(), "q": q_sa.mean().item(), **diagnostics},
+                         q_sa.detach(), target)
         return {}
+
+    def _draw_next_action(self, s_next: torch.Tensor, dones: np.ndarray) -> torch.Tensor:
+        """a' ~ pi(.|s'), with the env's current gSDE noise; `act` reuses it as the next
+        action where the episode goes on (SARSA)."""
+        a_next, _ = self.sample_actions(s_next)
+        self._noise_age -= 1  # that draw was not an env step
+        self._next_action = a_next.numpy()
+        self._next_valid = ~dones
+        return a_next
 
     def before_actor_step(self) -> None:
         pass
+
+    # ----- metrics --------------------------------------------------------------------
+    def _accumulate(self, scalars: dict[str, float], pred: torch.Tensor, target: torch.Tensor) -> None:
+        acc = self._acc
+        for k, v in scalars.items():
+            acc.setdefault(k, []).append(v)
+        acc.setdefault("_pred", []).extend(pred.numpy().tolist())
+        acc.setdefault("_target", []).extend(target.numpy().tolist())
 
     def flush_metrics(self) -> dict[str, float]:
         """Averages of the per-step scalars since the last flush (the trainer calls it
@@ -113,28 +142,25 @@ class OnlineAgent(Agent):
             return {}
         pred, target = np.array(acc.pop("_pred")), np.array(acc.pop("_target"))
         out = {k: float(np.mean(v)) for k, v in acc.items()}
-        var = np.var(target)
-        out["explained_variance"] = float("nan") if var == 0 else float(1 - np.var(target - pred) / var)
-        if not self.discrete:
-            out["action_std"] = float(self.actor.log_std.detach().exp().mean())
-        return out
+        out["explained_variance"] = explained_variance(pred, target)
+        return {**out, **self.exploration_metrics()}
 
 
 class ACAgent(OnlineAgent):
     """Vanilla actor-critic: theta <- theta + alpha * grad log pi(a|s) * q_w(s,a)."""
 
-    algo = "ac"
+    config_class = ACConfig
 
-    def actor_loss(self, obs, actions, multiplier):
+    def policy_loss(self, obs, actions, multiplier):
         logp = self.actor.dist(obs).log_prob(actions)
-        return vanilla_ac_loss(logp, multiplier), logp, {}
+        return vanilla_ac_loss(logp, multiplier), {}
 
 
 class HybridOnlineAgent(OnlineAgent):
     """theta <- theta + alpha * grad log clip(pi_theta/pi_theta_old) * q_w(s,a), where
     theta_old is the actor before its previous update (one update behind)."""
 
-    algo = "hybrid-online"
+    config_class = HybridOnlineConfig
     cfg: HybridOnlineConfig
 
     def __init__(self, cfg, observation_space, action_space):
@@ -146,12 +172,12 @@ class HybridOnlineAgent(OnlineAgent):
     def _modules(self):
         return {**super()._modules(), "old_actor": self.old_actor}
 
-    def actor_loss(self, obs, actions, multiplier):
+    def policy_loss(self, obs, actions, multiplier):
         logp = self.actor.dist(obs).log_prob(actions)
         with torch.no_grad():
             logp_old = self.old_actor.dist(obs).log_prob(actions)
         kl, cf = ratio_diagnostics(logp.detach(), logp_old, self.cfg.clip_eps)
-        return hybrid_loss(logp, logp_old, multiplier, self.cfg.clip_eps), logp, {"approx_kl": kl, "clipfrac": cf}
+        return hybrid_loss(logp, logp_old, multiplier, self.cfg.clip_eps), {"approx_kl": kl, "clipfrac": cf}
 
     def before_actor_step(self) -> None:
         # theta_old <- theta_t just before theta_t -> theta_{t+1}: one update behind.
