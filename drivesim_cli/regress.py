@@ -75,6 +75,13 @@ def add_regress_parser(subparsers) -> None:
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
                    help="parallel processes (default: %(default)s)")
     p.add_argument("--no-hash", action="store_true", help="do not compare trajectory hashes")
+    p.add_argument("--report", metavar="DIR",
+                   help="write a static HTML report to DIR/index.html (trajectory pictures, plots, clips of the failing runs)")
+    p.add_argument("--clips", choices=["failing", "all", "none"], default="failing",
+                   help="with --report: clips of the failing or regressed runs (default), of every run, or none")
+    p.add_argument("--repeat", type=int, default=1, metavar="K",
+                   help="run every (scenario, seed) K times: nondeterminism (hashes that disagree) fails the run; "
+                        "pass rate per scenario, flaky scenarios flagged")
     p.add_argument("-q", "--quiet", action="store_true", help="no per-run progress lines")
     p.set_defaults(func=run_regress)
 
@@ -117,8 +124,18 @@ def run_regress(args) -> int:
     from scenarios.report import format_table, write_json, write_junit
     from scenarios.runner import run_suite
 
+    from scenarios.html_report import ReportError, check_report_dir, write_report
+    from scenarios.repeat import run_repeated
+
     if args.workers < 1:
         raise CLIError("--workers must be at least 1")
+    if args.repeat < 1:
+        raise CLIError(f"--repeat must be at least 1, got {args.repeat}")
+    if args.report:
+        try:
+            check_report_dir(args.report)  # before any run
+        except ReportError as err:
+            raise CLIError(str(err)) from None
     if args.suite is None:
         args.suite = "pretrained" if args.checkpoint == "pretrained" else "builtin"
     try:
@@ -171,7 +188,13 @@ def run_regress(args) -> int:
         if not args.quiet:
             print(f"[{done}/{total}] {r.key}: {r.status.upper()} ({r.wall_time:.1f} s)", file=sys.stderr, flush=True)
 
-    result = run_suite(suite, driver=driver, workers=args.workers, baseline=baseline, progress=progress)
+    record = bool(args.report)
+    if args.repeat > 1:
+        result = run_repeated(suite, driver=driver, repeat=args.repeat, workers=args.workers, baseline=baseline,
+                              progress=progress, record=record)
+    else:
+        result = run_suite(suite, driver=driver, workers=args.workers, baseline=baseline, progress=progress,
+                           record=record)
     if baseline is not None:
         result.baseline = str(args.baseline or baseline_path)
     result.notes.extend(notes)
@@ -185,6 +208,14 @@ def run_regress(args) -> int:
         raise CLIError(f"cannot write the report: {err}") from None
     print(format_table(result))
     print(f"wrote {json_path}" + (f" and {args.junit}" if args.junit else ""))
+    if args.report:
+        try:
+            rep = write_report(args.report, result, suite, driver, baseline=baseline, clips=args.clips,
+                               workers=args.workers, repeat=result.repeat)
+        except (ReportError, OSError) as err:
+            raise CLIError(f"cannot write the report: {err}") from None
+        print(f"wrote {rep['path']} ({rep['bytes'] / 1e6:.1f} MB, {rep['images']} pictures, {rep['clips']} clips, "
+              f"built in {rep['seconds']:.1f} s)")
     return 1 if result.failures or refused else 0
 
 

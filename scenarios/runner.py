@@ -15,13 +15,15 @@ import sys
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
 
 from scenarios.drivers import check_driver, driver_name, make_policy
+from scenarios.metrics import graded_metrics
 from scenarios.spec import CRITERIA, METRICS, Scenario, Suite
+from scenarios.trajectory import TrajectoryRecorder
 
 HASH_DECIMALS = 6
 SAFETY_MAX_STEPS = 100_000
@@ -40,6 +42,13 @@ class RunResult:
     trajectory_hash: str = ""
     error: str = ""
     wall_time: float = 0.0
+    # per-step arrays for the HTML report (run_suite(record=True)); never in the JSON
+    trajectory: dict | None = field(default=None, repr=False, compare=False)
+    repeat: dict | None = None  # --repeat K: every repeat's hash and status (scenarios.repeat)
+
+    @property
+    def nondeterministic(self) -> bool:
+        return bool(self.repeat and self.repeat.get("nondeterministic"))
 
     @property
     def key(self) -> str:
@@ -47,7 +56,7 @@ class RunResult:
 
     @property
     def failed(self) -> bool:
-        return self.status in ("fail", "error") or bool(self.regressions)
+        return self.status in ("fail", "error") or bool(self.regressions) or self.nondeterministic
 
     @property
     def hash_only(self) -> bool:
@@ -59,6 +68,8 @@ class RunResult:
     def verdict(self) -> str:
         if self.status == "error":
             return "ERROR"
+        if self.nondeterministic:
+            return "NONDETERMINISTIC"
         if self.status == "fail":
             return "FAIL"
         if self.regressions:
@@ -74,10 +85,14 @@ class RunResult:
         else:
             out += self.criteria_failures
         out += self.regressions
+        if self.nondeterministic:
+            out.append(f"nondeterministic: {len(set(self.repeat['hashes']))} different trajectory hashes in "
+                       f"{len(self.repeat['hashes'])} repeats")
         return out
 
     def to_dict(self) -> dict:
-        d = asdict(self)
+        d = asdict(replace(self, trajectory=None))
+        del d["trajectory"]
         d["key"] = self.key
         d["verdict"] = self.verdict
         d["failed"] = self.failed
@@ -93,6 +108,7 @@ class SuiteResult:
     workers: int = 1
     baseline: str | None = None
     notes: list[str] = field(default_factory=list)
+    repeat: dict | None = None  # --repeat K: pass rates, flaky scenarios, nondeterministic runs
 
     @property
     def failures(self) -> list[RunResult]:
@@ -112,7 +128,8 @@ class SuiteResult:
             "baseline": self.baseline,
             "notes": self.notes,
             "counts": {v: sum(r.verdict == v for r in self.runs)
-                       for v in ("PASS", "FAIL", "XFAIL", "XPASS", "ERROR", "REGRESSED")},
+                       for v in ("PASS", "FAIL", "XFAIL", "XPASS", "ERROR", "REGRESSED", "NONDETERMINISTIC")},
+            "repeat": self.repeat,
             "failures": [{"run": r.key, "verdict": r.verdict, "reasons": r.reasons()} for r in self.failures],
             "runs": [r.to_dict() for r in self.runs],
         }
@@ -181,8 +198,13 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_overrides: dict | None = None) -> RunResult:
-    """Run one scenario on one seed with one driver; never raises (errors become ``error``)."""
+def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_overrides: dict | None = None,
+                 record: bool = False, on_step: Callable[[Any, int], bool] | None = None) -> RunResult:
+    """Run one scenario on one seed with one driver; never raises (errors become ``error``).
+
+    ``record`` keeps the per-step trajectory in ``result.trajectory`` (for the HTML report).
+    ``on_step(env, step)`` is called after the reset (step 0) and after every step; a true
+    return ends the run there (the clip recorder stops once it has its frames)."""
     from scenarios.registry import make
 
     name = driver_name(driver)
@@ -197,6 +219,9 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
         hasher = TrajectoryHasher()
         obs, info = env.reset(seed=int(seed))
         hasher.reset(obs)
+        recorder = TrajectoryRecorder(env, keep_rays=record)
+        recorder.reset(info, obs)
+        stopped = on_step is not None and on_step(env, 0)
         ret = 0.0
         steps = 0
         speeds: list[float] = []
@@ -206,12 +231,13 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
         limit = scenario.max_steps or SAFETY_MAX_STEPS
         stop_reason = "step limit"
         terminated = truncated = False
-        while steps < limit:
+        while steps < limit and not stopped:
             action = np.asarray(policy(obs), dtype=np.float32)
             obs, reward, terminated, truncated, info = env.step(action)
             steps += 1
             ret += float(reward)
             hasher.step(action, obs, reward)
+            recorder.step(info, obs)
             s = _num(info.get("speed"))
             if s is not None:
                 speeds.append(s)
@@ -221,6 +247,7 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
             crashed = bool(info.get("crashed", False))
             crash_count += crashed and not crashed_before
             crashed_before = crashed
+            stopped = on_step is not None and on_step(env, steps)
             if terminated or truncated:
                 stop_reason = "terminated" if terminated else "truncated"
                 break
@@ -241,7 +268,10 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
             "steps": steps,
             "sim_time": _num(info.get("time")),
             "stop_reason": stop_reason,
+            **graded_metrics(env, recorder, info),
         }
+        if record:
+            result.trajectory = recorder.finish()
         result.trajectory_hash = hasher.hexdigest()
         result.criteria_failures = check_criteria(scenario, result.metrics)
         xfail = scenario.expected_to_fail(name)
@@ -263,8 +293,8 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
 
 
 def _run_task(task: tuple) -> RunResult:
-    scenario, seed, driver, overrides = task
-    return run_scenario(scenario, seed, driver, overrides)
+    scenario, seed, driver, overrides, *record = task
+    return run_scenario(scenario, seed, driver, overrides, record=bool(record and record[0]))
 
 
 def _worker_init() -> None:
@@ -345,14 +375,16 @@ def run_suite(
     baseline: dict | None = None,
     progress: Callable[[RunResult, int, int], None] | None = None,
     env_overrides: dict | None = None,
+    record: bool = False,
 ) -> SuiteResult:
     """Run every scenario of ``suite`` on its seeds; ``workers > 1`` runs them in that many
     processes (the driver spec must then be picklable). ``baseline`` is a loaded baseline
-    (see :mod:`scenarios.baseline`) to compare with, or None."""
+    (see :mod:`scenarios.baseline`) to compare with, or None. ``record`` keeps every run's
+    per-step trajectory (``RunResult.trajectory``, for :mod:`scenarios.html_report`)."""
     check_driver(driver)
     t0 = time.perf_counter()
-    tasks = [(sc, seed, driver, env_overrides) for sc in suite.scenarios for seed in sc.seeds]
-    order = {(sc.name, seed): i for i, (sc, seed, _, _) in enumerate(tasks)}
+    tasks = [(sc, seed, driver, env_overrides, record) for sc in suite.scenarios for seed in sc.seeds]
+    order = {(sc.name, seed): i for i, (sc, seed, *_) in enumerate(tasks)}
     results: list[RunResult] = []
     workers = max(1, min(int(workers), len(tasks)))
     if workers == 1:

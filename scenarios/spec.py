@@ -30,6 +30,11 @@ A scenario file (``scenarios/builtin/*.toml`` for the built-in ones)::
     min_return = 0.0                     # episode return >= 0
     min_mean_speed = 2.0                 # mean speed >= 2 m/s
     min_steps = 10                       # the run lasted at least 10 steps
+    min_progress_ratio = 0.8             # graded metrics (units, computation: scenarios/metrics.py)
+    min_ttc = 1.0                        # smallest time to collision with an obstacle or car >= 1 s
+    max_lateral_accel = 8.0              # peak sideways acceleration <= 8 m/s^2
+    max_jerk = 80.0                      # peak jerk <= 80 m/s^3
+    max_wall_margin_time = 2.0           # <= 2 s closer than 0.5 m to a wall or obstacle
 
     [tolerances]                         # overrides the suite's, per metric
     lap_time = {abs = 0.2, rel = 0.02}
@@ -80,6 +85,12 @@ METRICS: dict[str, bool] = {
     "return": True,
     "mean_speed": True,
     "steps": True,
+    # graded metrics: units and computation in scenarios/metrics.py
+    "progress_ratio": True,
+    "min_ttc": True,
+    "peak_lateral_accel": False,
+    "peak_jerk": False,
+    "wall_margin_time": False,
 }
 
 DEFAULT_TOLERANCES: dict[str, dict[str, float]] = {
@@ -91,6 +102,11 @@ DEFAULT_TOLERANCES: dict[str, dict[str, float]] = {
     "return": {"abs": 1.0, "rel": 0.05},
     "mean_speed": {"abs": 0.2, "rel": 0.05},
     "steps": {"abs": 0.0, "rel": 0.5},
+    "progress_ratio": {"abs": 0.02, "rel": 0.03},
+    "min_ttc": {"abs": 0.1, "rel": 0.1},
+    "peak_lateral_accel": {"abs": 0.3, "rel": 0.1},
+    "peak_jerk": {"abs": 2.0, "rel": 0.2},
+    "wall_margin_time": {"abs": 0.25, "rel": 0.1},
 }
 
 # criterion -> (metric, comparison, kind)
@@ -103,6 +119,11 @@ CRITERIA: dict[str, tuple[str, str, str]] = {
     "min_return": ("return", ">=", "number"),
     "min_mean_speed": ("mean_speed", ">=", "number"),
     "min_steps": ("steps", ">=", "int"),
+    "min_progress_ratio": ("progress_ratio", ">=", "number"),
+    "min_ttc": ("min_ttc", ">=", "nonneg"),
+    "max_lateral_accel": ("peak_lateral_accel", "<=", "positive"),
+    "max_jerk": ("peak_jerk", "<=", "positive"),
+    "max_wall_margin_time": ("wall_margin_time", "<=", "nonneg"),
 }
 
 SCENARIO_FIELDS = {"name", "description", "seeds", "xfail", "tags", "stop_after_laps", "max_steps",
