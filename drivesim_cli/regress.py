@@ -121,11 +121,10 @@ def run_regress(args) -> int:
 
     import scenarios
     from scenarios.baseline import load_baseline
-    from scenarios.report import format_table, write_json, write_junit
-    from scenarios.runner import run_suite
-
     from scenarios.html_report import ReportError, check_report_dir, write_report
     from scenarios.repeat import run_repeated
+    from scenarios.report import format_table, write_json, write_junit
+    from scenarios.runner import run_suite
 
     if args.workers < 1:
         raise CLIError("--workers must be at least 1")

@@ -80,8 +80,9 @@ def _render_overrides(scenario) -> dict[str, Any]:
 
 
 class _ReplayView:
-    """The parts of a drivesim env that :class:`drivesim.render.Renderer` draws, set from a
-    recorded step instead of a simulation."""
+    """The public parts of a drivesim env that :class:`drivesim.render.Renderer` draws
+    (``track``, ``car``, ``trail``, ``last_rays``, ``sensor``, ``config``, ``contacts``,
+    ``progress``, ``time``), set from a recorded step instead of a simulation."""
 
     def __init__(self, env):
         base = env.unwrapped
@@ -89,28 +90,25 @@ class _ReplayView:
         self.sensor = base.sensor
         self.config = base.config
         self._params = base.car.p
-        self._trail: list = []
-        self._lap_times: list = []
-        self._lap_start = 0.0
+        self.contacts = SimpleNamespace(touching=0)
+        self.progress = SimpleNamespace(laps=0, lap_start=0.0, lap_times=[])
 
     def show(self, traj: dict, i: int) -> None:
         x, y, h = (float(traj[k][i]) for k in ("x", "y", "heading"))
         self.car = SimpleNamespace(body=SimpleNamespace(position=(x, y), angle=h), p=self._params,
                                    speed=float(traj["speed"][i]))
         lo = max(0, i - 600)
-        self._trail = np.stack([traj["x"][lo:i + 1], traj["y"][lo:i + 1]], axis=1).astype(float).tolist()
+        self.trail = np.stack([traj["x"][lo:i + 1], traj["y"][lo:i + 1]], axis=1).astype(float).tolist()
         rays = traj.get("rays")
-        self._last_rays = None if rays is None else rays[i].astype(float).tolist()
+        self.last_rays = None if rays is None else rays[i].astype(float).tolist()
         coll = traj["collisions"]
-        self._touching = int(i > 0 and coll[i] > coll[i - 1])
-        self._time = float(traj["time"][i])
+        self.contacts.touching = int(i > 0 and coll[i] > coll[i - 1])
+        self.time = float(traj["time"][i])
         # laps and lap times from the progress (the readout in the frame's corner)
         laps = np.maximum(np.asarray(traj["progress"][:i + 1], dtype=float), 0.0) // self.track.length
         ends = np.flatnonzero(np.diff(laps) > 0) + 1
         starts = np.concatenate([[0.0], np.asarray(traj["time"], dtype=float)[ends]])
-        self._laps = int(laps[-1])
-        self._lap_times = np.diff(starts).tolist()
-        self._lap_start = float(starts[-1])
+        self.progress = SimpleNamespace(laps=int(laps[-1]), lap_start=float(starts[-1]), lap_times=np.diff(starts).tolist())
 
 
 _WORLDS: dict = {}
@@ -241,6 +239,7 @@ def make_clip(run, scenario, driver, path: str | os.PathLike, env_overrides: dic
     args = (window["steps"], window["fps"])
     try:
         info = replay_clip(scenario, run.seed, run.trajectory, path, *args, env_overrides=env_overrides)
-    except Exception:  # noqa: BLE001 - a run the replay cannot draw is driven again
+    except Exception as err:  # noqa: BLE001 - a run the replay cannot draw is driven again
         info = record_clip(scenario, run.seed, driver, path, *args, env_overrides=env_overrides)
+        info["how"] = f"re-run ({type(err).__name__}: {err})"
     return {**window, **info}
