@@ -18,16 +18,6 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM),
                                 reason=f"{CHROMIUM} is absent (apt-get install chromium; .ci/run installs it)")
 
-CRASH = """
-    description = "a generated track: the random driver hits a wall"
-    seeds = [0, 1]
-    [env]
-    track = "random:1000001"
-    max_steps = 900
-    [criteria]
-    min_laps = 1
-    max_collisions = 0
-"""
 ROUNDABOUT = """
     description = "highway-env roundabout, short"
     seeds = [0]
@@ -40,9 +30,8 @@ ROUNDABOUT = """
 
 def test_report_loads_plays_and_shows_in_chromium(tmp_path):
     sync_api = pytest.importorskip("playwright.sync_api", reason="the playwright package is not installed")
-    (tmp_path / "crash.toml").write_text(textwrap.dedent(CRASH))
     (tmp_path / "roundabout.toml").write_text(textwrap.dedent(ROUNDABOUT))
-    (tmp_path / "suite.toml").write_text('name = "browser"\nscenarios = ["crash.toml", "roundabout.toml", "lap-oval"]\n'
+    (tmp_path / "suite.toml").write_text('name = "browser"\nscenarios = ["lap-generated", "roundabout.toml", "lap-oval"]\n'
                                          'seeds = [0]\n')
     suite = scenarios.load_suite(tmp_path / "suite.toml")
     result = run_suite(suite, "random", record=True)
