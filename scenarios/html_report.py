@@ -199,14 +199,31 @@ def _baseline_cells(run, baseline: dict | None) -> str:
     return " ".join(parts) or '<span class="muted">unchanged</span>'
 
 
-def sweep_grids(result: SuiteResult) -> list[dict]:
-    """Pass/fail grids of swept scenarios (runs named ``base[p=v,q=w]``): one per base."""
-    groups: dict[str, list] = {}
+def _run_params(result: SuiteResult, suite) -> dict[str, tuple[str, dict[str, str]]]:
+    """Scenario name -> (base name, {param: value as text}) of every swept run: from the
+    suite's scenarios (``Scenario.params``), else parsed from names ``base[p=v,q=w]``."""
+    from scenarios.sweep import format_value
+
+    out = {}
+    for sc in (suite.scenarios if suite is not None else ()):
+        if getattr(sc, "params", ()):
+            out[sc.name] = (sc.name.split("[", 1)[0], {k: format_value(v) for k, v in sc.params})
     for r in result.runs:
         m = SWEEP_NAME.match(r.scenario)
-        if m:
-            params = dict(kv.split("=", 1) for kv in m["params"].split(","))
-            groups.setdefault(m["base"], []).append((params, r))
+        if r.scenario not in out and m:
+            out[r.scenario] = (m["base"], dict(kv.split("=", 1) for kv in m["params"].split(",")))
+    return out
+
+
+def sweep_grids(result: SuiteResult, suite=None) -> list[dict]:
+    """Pass/fail grids of swept scenarios, one per swept scenario: rows and columns are its
+    first two parameters' values (further parameters share a cell)."""
+    groups: dict[str, list] = {}
+    swept = _run_params(result, suite)
+    for r in result.runs:
+        if r.scenario in swept:
+            base, params = swept[r.scenario]
+            groups.setdefault(base, []).append((params, r))
     grids = []
     for base, items in groups.items():
         names = list(items[0][0])
@@ -229,9 +246,9 @@ def sweep_grids(result: SuiteResult) -> list[dict]:
     return grids
 
 
-def _sweep_html(result: SuiteResult) -> str:
+def _sweep_html(result: SuiteResult, suite) -> str:
     out = []
-    for g in sweep_grids(result):
+    for g in sweep_grids(result, suite):
         rp, rvals = g["rows"]
         cp, cvals = g["cols"]
         out.append(f"<h3>{_e(g['base'])}</h3><table class='sweep'><tr><th>{_e(rp)} \\ {_e(cp or '')}</th>"
@@ -291,7 +308,7 @@ def render_html(result: SuiteResult, suite, assets: dict, baseline: dict | None,
                         f'</h3><ul>{reasons}</ul><p class="muted">{metrics} &middot; hash {r.trajectory_hash[:12]}</p>'
                         f'{media}</section>')
     notes = "".join(f"<li>{_e(n)}</li>" for n in result.notes)
-    sweeps = _sweep_html(result)
+    sweeps = _sweep_html(result, suite)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>drivesim regress: {_e(result.suite)} / {_e(result.driver)}</title>
 <style>{CSS}</style></head><body>

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from scenarios.spec import Scenario, ScenarioError, Suite, load_scenario, parse_suite, _read_toml
+from scenarios.sweep import expand
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 BUILTIN_DIR = PACKAGE_DIR / "builtin"
@@ -121,16 +122,16 @@ def load_suite(name_or_path: str | Path) -> Suite:
         if not p.exists():
             raise ScenarioError(p, None, "no such file")
         data = _read_toml(p)
-        if "scenarios" not in data and "env" in data:  # a scenario file
+        if "scenarios" not in data and "env" in data:  # a scenario file (a swept one: all its runs)
             sc = load_scenario(p)
-            return Suite(name=sc.name, description=sc.description, scenarios=(sc,), source=str(p))
+            return Suite(name=sc.name, description=sc.description, scenarios=tuple(expand(sc)), source=str(p))
         return parse_suite(data, p, _resolve_entry)
     if entry in builtin_suite_names():
         p = SUITES_DIR / f"{entry}.toml"
         return parse_suite(_read_toml(p), p, _resolve_entry)
     if entry in builtin_names():
         sc = get_scenario(entry)
-        return Suite(name=sc.name, description=sc.description, scenarios=(sc,), source=sc.source)
+        return Suite(name=sc.name, description=sc.description, scenarios=tuple(expand(sc)), source=sc.source)
     known = builtin_suite_names()
     close = difflib.get_close_matches(entry, known + builtin_names(), n=3)
     hint = f"; did you mean {', '.join(close)}?" if close else ""

@@ -39,6 +39,10 @@ A scenario file (``scenarios/builtin/*.toml`` for the built-in ones)::
     [tolerances]                         # overrides the suite's, per metric
     lap_time = {abs = 0.2, rel = 0.02}
 
+    [sweep]                              # optional: one scenario per combination (scenarios/sweep.py),
+    friction = [0.5, 1.0]                # named "slalom[friction=0.5,sensor_noise=0.0]" and so on
+    sensor_noise = [0.0, 0.05]
+
 A highway-env scenario uses ``[env] id = "scenario/highway-v0"`` and ``config = {...}``
 (highway-env's config, merged over the registry's; its keys are checked by
 :func:`scenarios.highway.check_highway_settings`), ``lidar_cells`` and ``lidar_range``.
@@ -126,7 +130,7 @@ CRITERIA: dict[str, tuple[str, str, str]] = {
     "max_wall_margin_time": ("wall_margin_time", "<=", "nonneg"),
 }
 
-SCENARIO_FIELDS = {"name", "description", "seeds", "xfail", "tags", "stop_after_laps", "max_steps",
+SCENARIO_FIELDS = {"name", "description", "seeds", "xfail", "tags", "stop_after_laps", "max_steps", "sweep",
                    "env", "criteria", "tolerances"}
 SUITE_FIELDS = {"name", "description", "scenarios", "baseline", "check_hash", "tolerances", "seeds"}
 
@@ -156,6 +160,9 @@ class Scenario:
     max_steps: int | None = None
     tolerances: dict[str, dict[str, float]] = field(default_factory=dict)
     source: str = ""
+    # a [sweep] table: per combination (params, env_kwargs); suites run scenarios.sweep.expand(sc)
+    sweep: tuple = ()
+    params: tuple = ()  # an expanded run's swept values, ((param, value), ...)
 
     @property
     def family(self) -> str:
@@ -306,6 +313,11 @@ def parse_scenario(data: dict, source: str | Path) -> Scenario:
         if key not in SCENARIO_FIELDS:
             raise _unknown(src, "", key, SCENARIO_FIELDS)
 
+    sweep = ()
+    if "sweep" in data:  # every value checked as [env] checks it (scenarios/sweep.py)
+        from scenarios.sweep import parse_sweep
+
+        sweep = parse_sweep(src, data, parse_scenario, ScenarioError)
     name = data.get("name", src.stem)
     if not isinstance(name, str) or not NAME_RE.match(name):
         raise ScenarioError(src, "name", f"expected a lower-case name of letters, digits, '-', '_' or '.', got {name!r}")
@@ -383,7 +395,7 @@ def parse_scenario(data: dict, source: str | Path) -> Scenario:
     return Scenario(
         name=name, description=description.strip(), env_id=env_id, env_kwargs=kwargs, seeds=tuple(seeds),
         criteria=criteria, xfail=xfail, tags=tags, stop_after_laps=stop_after_laps, max_steps=max_steps,
-        tolerances=tolerances, source=str(src),
+        tolerances=tolerances, source=str(src), sweep=sweep,
     )
 
 
@@ -408,14 +420,16 @@ def parse_suite(data: dict, source: str | Path, resolve) -> Suite:
     entries = data.get("scenarios")
     if not isinstance(entries, list) or not entries or not all(isinstance(e, str) for e in entries):
         raise ScenarioError(src, "scenarios", f"expected a non-empty list of scenario names or paths, got {entries!r}")
+    from scenarios.sweep import expand
+
     scenarios = []
     seen = set()
     for i, entry in enumerate(entries):
-        sc = resolve(entry, src, f"scenarios[{i}]")
-        if sc.name in seen:
-            raise ScenarioError(src, f"scenarios[{i}]", f"scenario {sc.name!r} is listed twice")
-        seen.add(sc.name)
-        scenarios.append(sc)
+        for sc in expand(resolve(entry, src, f"scenarios[{i}]")):
+            if sc.name in seen:
+                raise ScenarioError(src, f"scenarios[{i}]", f"scenario {sc.name!r} is listed twice")
+            seen.add(sc.name)
+            scenarios.append(sc)
     seeds = data.get("seeds")
     if seeds is not None:  # the suite overrides every scenario's seeds
         if not isinstance(seeds, list) or not seeds:

@@ -67,7 +67,7 @@ def parse_sweep(src, data: dict, parse: Callable[[dict, Any], Any], error) -> tu
                     if "unknown field" in problem:
                         raise error(src, where, "unknown parameter: not a setting of this env; "
                                     + problem.replace("unknown field", "").lstrip("; ")) from None
-                    raise error(src, f"{where}[{i}]", problem) from None
+                    raise error(src, f"{where}[{i}]", f"{value!r}: {problem}") from None
                 raise
     combos = 1
     for values in raw.values():
