@@ -21,8 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import agents  # noqa: E402
 import drivesim  # noqa: E402
-from drivesim.evaluation import TEST_SEED_START, heldout_tracks, lap_trials  # noqa: E402
-from drivesim_cli.driving import evaluation_table, plot_learning_curve  # noqa: E402
+from drivesim.evaluation import TEST_SEED_START, evaluation_table, heldout_tracks, lap_trials  # noqa: E402
+from drivesim.plots import plot_learning_curve  # noqa: E402
 
 
 def main() -> None:

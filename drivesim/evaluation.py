@@ -10,6 +10,9 @@ default), so the driver has never seen them::
     results = lap_trials(lambda env: drivesim.ReferenceDriver(env), heldout_tracks(20))
     summary(results)   # {"completion": 1.0, "mean_lap_time": 41.2, ...}
 
+:func:`evaluation_table` tables an agent's lap trials against the reference driver's (Markdown
+and a JSON-ready dict), for ``drivesim quickstart`` and ``bench/``.
+
 A driver factory is a callable ``env -> policy`` and a policy a callable ``obs -> action``,
 so a trained network (``lambda env: agents.load_policy(path)``) and the reference driver are
 evaluated alike.
@@ -24,7 +27,7 @@ from typing import Any, Callable, Iterable, Sequence
 import gymnasium as gym
 import numpy as np
 
-from .registration import is_drivesim_env
+from .registration import fixed_track_env, is_drivesim_env
 
 Policy = Callable[[np.ndarray], Any]
 DriverFactory = Callable[[gym.Env], Policy]
@@ -120,13 +123,18 @@ def lap_trial(env: gym.Env, policy: Policy, seed: int = 0) -> LapTrial:
 
 def lap_trials(make_driver: DriverFactory, tracks: Iterable[str], seed: int = 0,
                env_id: str = "drivesim/Track-v0", **env_kwargs: Any) -> list[LapTrial]:
-    """One lap trial per track (episode seed ``seed``); ``env_kwargs`` go to ``gymnasium.make``
-    (``max_steps`` defaults to the env's, which leaves time for a lap of any generated track)."""
+    """One lap trial per track (episode seed ``seed``) on ``env_id``'s one-track twin
+    (:func:`drivesim.fixed_track_env`: a random-track env id and its settings, e.g. a training
+    run's, work too); ``env_kwargs`` go to ``gymnasium.make`` (``max_steps`` defaults to the
+    env's, which leaves time for a lap of any generated track; ``render_mode`` is dropped: a
+    lap trial is never rendered)."""
     if not is_drivesim_env(env_id):
         raise ValueError(f"{env_id!r} is not a drivesim env: lap trials need drivesim's tracks, laps and collisions")
+    settings = {k: v for k, v in env_kwargs.items() if k != "render_mode"}
     results = []
     for track in tracks:
-        env = gym.make(env_id, track=track, **env_kwargs)
+        gym_id, kwargs = fixed_track_env(env_id, settings, track)
+        env = gym.make(gym_id, **kwargs)
         try:
             results.append(lap_trial(env, make_driver(env), seed=seed))
         finally:
@@ -153,3 +161,40 @@ def relative_lap_times(results: Sequence[LapTrial], reference: Sequence[LapTrial
     """Lap time / the reference's lap time on the same track, for tracks both completed."""
     ref = {(r.track, r.seed): r.lap_time for r in reference if r.completed}
     return [r.lap_time / ref[(r.track, r.seed)] for r in results if r.completed and (r.track, r.seed) in ref]
+
+
+def evaluation_table(agent_trials, reference_trials, agent_name: str = "trained agent") -> tuple[str, dict[str, Any]]:
+    """A Markdown table of the agent against the reference driver on the same tracks, and
+    the same as a JSON-ready dict."""
+    a, r = summary(agent_trials), summary(reference_trials)
+    rel = relative_lap_times(agent_trials, reference_trials)
+    fmt = lambda v, spec: "-" if isinstance(v, float) and math.isnan(v) else format(v, spec)  # noqa: E731
+    lines = [
+        "| driver | tracks | clean laps | mean lap time (s) | mean return | collisions |",
+        "|---|---|---|---|---|---|",
+        f"| {agent_name} | {a['trials']} | {a['completion']:.0%} | {fmt(a['mean_lap_time'], '.2f')} | {a['mean_return']:.1f} | {a['collisions']} |",
+        f"| reference driver | {r['trials']} | {r['completion']:.0%} | {fmt(r['mean_lap_time'], '.2f')} | {r['mean_return']:.1f} | {r['collisions']} |",
+        "",
+        "Lap time relative to the reference driver, on tracks both lapped: "
+        + (f"mean {sum(rel) / len(rel):.3f}, worst {max(rel):.3f} ({len(rel)} tracks)" if rel else "no track lapped by both"),
+        "",
+        "| track | agent | agent lap (s) | reference lap (s) |",
+        "|---|---|---|---|",
+    ]
+    for ta, tr in zip(agent_trials, reference_trials):
+        verdict = "clean lap" if ta.completed else (f"collision at {ta.lap_progress:.0%}" if ta.collisions else f"{ta.lap_progress:.0%} of a lap")
+        lines.append(f"| {ta.track} | {verdict} | {fmt(ta.lap_time, '.2f')} | {fmt(tr.lap_time, '.2f')} |")
+    data = {"agent": a, "reference": r, "relative_lap_times": rel,
+            "tracks": [{"agent": ta.to_dict(), "reference": tr.to_dict()} for ta, tr in zip(agent_trials, reference_trials)]}
+    return "\n".join(lines) + "\n", nan_to_none(data)
+
+
+def nan_to_none(value: Any) -> Any:
+    """JSON has no NaN: an absent lap time is null."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [nan_to_none(v) for v in value]
+    return value

@@ -44,10 +44,11 @@ def add_quickstart_parser(sub) -> None:
 
 def run(args) -> int:
     import agents
-    from drivesim import ReferenceDriver
-    from drivesim.evaluation import TEST_SEED_START, heldout_tracks, lap_trials
+    from drivesim import ReferenceDriver, is_drivesim_env
+    from drivesim.evaluation import TEST_SEED_START, evaluation_table, heldout_tracks, lap_trials
+    from drivesim.plots import plot_learning_curve
 
-    from drivesim_cli.driving import HeldoutEvaluator, evaluation_table, is_drivesim_env, plot_learning_curve
+    from drivesim_cli.driving import HeldoutEvaluator
 
     if args.steps <= 0:
         raise CLIError(f"--steps must be positive, got {args.steps}")

@@ -55,13 +55,9 @@ def run(args) -> int:
     if args.checkpoint is not None:
         from drivesim_cli.checkpoints import resolve_checkpoint
 
+        import agents
+
         checkpoint = resolve_checkpoint(args.checkpoint)
-        try:
-            import agents
-        except ImportError as err:
-            raise CLIError(f"--checkpoint needs the agents package, which cannot be imported: {err}") from None
-        if not hasattr(agents, "load_policy"):
-            raise CLIError("--checkpoint: agents.load_policy is not available yet in this checkout")
         try:
             policy = agents.load_policy(checkpoint)
         except Exception as err:  # CheckpointError and friends: a user-facing problem with the file
@@ -70,18 +66,17 @@ def run(args) -> int:
             env_id = checkpoint_env_id(policy.env_id, checkpoint)
             env_kwargs = dict(policy.env_kwargs or {})
     env_id = env_id or DEFAULT_ENV
-    is_drivesim = "drivesim/" in env_id
-    env_kwargs.pop("render_mode", None)
+    from drivesim.registration import env_class, fixed_track_env
+
+    drivesim_class = env_class(env_id)
     env_kwargs["render_mode"] = "rgb_array"
-    if is_drivesim:
+    if drivesim_class is not None:
         env_kwargs["render_size"] = args.size
         env_kwargs["render_view"] = args.view
         if args.track is not None:
-            if "RandomTrack" in env_id and args.env is not None:
-                raise CLIError("--track does not apply to drivesim/RandomTrack-v0 (use drivesim/Track-v0 --track random:SEED)")
-            from drivesim_cli.driving import on_track
-
-            env_id, env_kwargs = on_track(env_id, env_kwargs, args.track)
+            if drivesim_class.random_track and args.env is not None:
+                raise CLIError(f"--track does not apply to {env_id} (use drivesim/Track-v0 --track random:SEED)")
+            env_id, env_kwargs = fixed_track_env(env_id, env_kwargs, args.track)
     elif args.track is not None:
         raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
     env = make_env(env_id, env_kwargs)

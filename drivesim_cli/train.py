@@ -148,7 +148,9 @@ def _heldout_evaluator(args, env_kwargs: dict):
         raise CLIError("--heldout must be >= 0 and --eval-every > 0")
     if not args.heldout:
         return None
-    from drivesim_cli.driving import HeldoutEvaluator, is_drivesim_env
+    from drivesim import is_drivesim_env
+
+    from drivesim_cli.driving import HeldoutEvaluator
 
     if not is_drivesim_env(args.env):
         raise CLIError(f"--heldout applies to drivesim envs only, not {args.env!r}")
@@ -156,7 +158,8 @@ def _heldout_evaluator(args, env_kwargs: dict):
     from tqdm import tqdm
 
     echo = (lambda msg: tqdm.write(msg, file=sys.stderr)) if not args.no_progress else (lambda msg: print(msg, file=sys.stderr))
-    return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard, echo=echo)
+    return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard, echo=echo,
+                            env_id=args.env)
 
 
 def _summary(result) -> None:
@@ -230,7 +233,7 @@ def run_eval(args) -> int:
         check_env(args.env)
     env_id = args.env or checkpoint_env_id(policy.env_id, checkpoint)
     episodes = None
-    from drivesim_cli.driving import is_drivesim_env
+    from drivesim import is_drivesim_env
 
     if is_drivesim_env(env_id):
         env_id, env_kwargs, episodes = _drive_episodes(policy, env_id, env_kwargs, args)
@@ -265,13 +268,12 @@ def run_eval(args) -> int:
 
 def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args):
     """Deterministic drivesim episodes, one at a time, with laps, lap times and collisions."""
+    from drivesim import fixed_track_env
     from drivesim.evaluation import drive
-
-    from drivesim_cli.driving import on_track
 
     kwargs = dict(policy.env_kwargs if env_kwargs is None else env_kwargs)
     if args.track:
-        env_id, kwargs = on_track(env_id, kwargs, args.track)
+        env_id, kwargs = fixed_track_env(env_id, kwargs, args.track)
     env = make_env(env_id, kwargs)
     try:
         _check_compatible(policy, env, env_id)
