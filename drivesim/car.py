@@ -296,14 +296,3 @@ class Car:
     def skidding(self) -> bool:
         """True when an axle slid sideways by more than 0.5 m/s in the last sub-step."""
         return abs(self.front_slip) > 0.5 or abs(self.rear_slip) > 0.5
-
-    @property
-    def lateral_speed(self) -> float:
-        """Sideways speed (left positive), m/s: non-zero when the car slides."""
-        vx, vy = self.body.velocity
-        a = self.body.angle
-        return -vx * math.sin(a) + vy * math.cos(a)
-
-    def corners(self) -> list[tuple[float, float]]:
-        """World coordinates of the body's 4 corners."""
-        return [tuple(self.body.local_to_world(v)) for v in self.shape.get_vertices()]

@@ -102,11 +102,9 @@ def _checkpoint_driver(path: str):
 
     from drivesim_cli.checkpoints import PRETRAINED, resolve_checkpoint
 
+    from agents import load_policy
+
     p = resolve_checkpoint(path)
-    try:
-        from agents import load_policy
-    except ImportError as err:
-        raise CLIError(f"--checkpoint needs agents.load_policy, which is not available ({err})") from None
     try:
         load_policy(str(p))  # fail early, in this process, on a bad file
     except Exception as err:  # noqa: BLE001
