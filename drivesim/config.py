@@ -92,6 +92,8 @@ class Real:
         return float(v)
 
     def describe(self) -> str:
+        if self.lo is not None and self.hi is not None:
+            return f"number, {self.lo:g}{' (excluded)' if self.lo_open else ''} to {self.hi:g}"
         lo = "" if self.lo is None else f"{'>' if self.lo_open else '>='} {self.lo:g}"
         hi = "" if self.hi is None else f"<= {self.hi:g}"
         return "number" + (f", {lo}" if lo else "") + (f", {hi}" if hi else "")
@@ -99,19 +101,22 @@ class Real:
 
 @dataclass(frozen=True)
 class Integer:
-    """An integer ``>= lo``, made an int."""
+    """An integer in ``[lo, hi]``, made an int."""
 
     lo: int
+    hi: int
 
     def __call__(self, key: str, v: Any) -> int:
         if not _is_int(v):
             raise EnvConfigError(key, v, "must be an integer")
         if v < self.lo:
             raise EnvConfigError(key, v, f"must be >= {self.lo}")
+        if v > self.hi:
+            raise EnvConfigError(key, v, f"must be <= {self.hi:,}")
         return int(v)
 
     def describe(self) -> str:
-        return f"integer >= {self.lo}"
+        return f"integer, {self.lo} to {self.hi:,}"
 
 
 @dataclass(frozen=True)
@@ -164,8 +169,8 @@ def _check_track(key: str, v: Any) -> Any:
             seed = int(v[len("random:"):])
         except ValueError:
             seed = -1
-        if seed < 0:
-            raise EnvConfigError(key, v, "must be 'random:SEED' with an integer SEED >= 0")
+        if not 0 <= seed < MAX_SEED:
+            raise EnvConfigError(key, v, f"must be 'random:SEED' with an integer SEED, 0 <= SEED < 2**63")
     return v
 
 
@@ -189,12 +194,12 @@ def _check_start(key: str, v: Any) -> Any:
 
 
 def _check_friction(key: str, v: Any) -> Any:
-    why = "must be a number > 0 or (low, high) with 0 < low <= high"
+    why = f"must be a number > 0 and <= {MAX_FRICTION:g}, or (low, high) with 0 < low <= high <= {MAX_FRICTION:g}"
     if isinstance(v, (tuple, list)):
-        if not (len(v) == 2 and all(_is_real(x) and math.isfinite(x) for x in v) and 0 < v[0] <= v[1]):
+        if not (len(v) == 2 and all(_is_real(x) and math.isfinite(x) for x in v) and 0 < v[0] <= v[1] <= MAX_FRICTION):
             raise EnvConfigError(key, v, why)
         return float(v[0]), float(v[1])
-    if not _is_real(v) or not math.isfinite(v) or v <= 0:
+    if not _is_real(v) or not math.isfinite(v) or not 0 < v <= MAX_FRICTION:
         raise EnvConfigError(key, v, why)
     return float(v)
 
@@ -214,10 +219,18 @@ def _check_render_size(key: str, v: Any) -> tuple[int, int]:
 
 
 def _check_seed_range(key: str, v: Any) -> tuple[int, int]:
-    if (not isinstance(v, (tuple, list)) or len(v) != 2 or not all(isinstance(x, (int, np.integer)) for x in v)
-            or not 0 <= v[0] < v[1]):
-        raise EnvConfigError(key, v, "must be (low, high) integers with 0 <= low < high")
+    if (not isinstance(v, (tuple, list)) or len(v) != 2 or not all(_is_int(x) for x in v)
+            or not 0 <= v[0] < v[1] <= MAX_SEED):
+        raise EnvConfigError(key, v, "must be (low, high) integers with 0 <= low < high <= 2**63")
     return int(v[0]), int(v[1])
+
+
+#: generator seeds are numpy int64s
+MAX_SEED = 2**63
+#: the largest tyre grip multiplier (racing slicks are about 1.7 on dry asphalt)
+MAX_FRICTION = 5.0
+#: the largest magnitude of a reward term: keeps episode returns far from float overflow
+MAX_REWARD = 1e6
 
 
 def setting(default: Any, check, doc: str):
@@ -233,46 +246,49 @@ class EnvConfig:
     values are in its declaration (``markdown_table()`` tables them all).
     """
 
-    track: Any = setting("oval", Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"`"),
+    track: Any = setting("oval",
+                         Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"` (0 <= SEED < 2**63)"),
                          "built-in track name, path to a `.toml` track file, a `drivesim.tracks.Track`, or "
                          "`\"random:SEED\"`; not accepted by `RandomTrack-v0` (which draws one at every reset)")
     obstacles: Any = setting(None, Custom(_check_obstacles, "list of tables"),
                              "extra box obstacles, in the track-file format (`x, y` or `s, offset`; "
-                             "`length, width, angle`)")
+                             "`length, width, angle`); each must stand on the track and leave 2 m beside it")
     start: Any = setting(None, Custom(_check_start, "`(x, y, heading)` or `{x, y, heading}`"),
                          "start pose override: `(x, y, heading_degrees)` or `{\"x\":, \"y\":, \"heading\":}`")
-    friction: Any = setting(1.0, Custom(_check_friction, "number > 0, or `(low, high)`"),
+    friction: Any = setting(1.0, Custom(_check_friction, "number, 0 (excluded) to 5, or `(low, high)` within it"),
                             "tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or `(low, high)`: "
                             "a value drawn uniformly from `self.np_random` at every reset (domain "
                             "randomisation); the value in use is `info[\"friction\"]`")
-    sensor_noise: float = setting(0.0, Real(0.0), "standard deviation of the Gaussian noise added to each ray "
-                                                  "distance, metres")
+    sensor_noise: float = setting(0.0, Real(0.0, 100.0),
+                                  "standard deviation of the Gaussian noise added to each ray distance, metres")
     sensor_dropout: float = setting(0.0, Real(0.0, 1.0), "probability that a ray reads maximum range at a step")
-    num_rays: int = setting(16, Integer(1), "number of range rays")
+    num_rays: int = setting(16, Integer(1, 1024), "number of range rays")
     fov: float = setting(240.0, Real(0.0, 360.0, lo_open=True),
                          "field of view of the rays, degrees, centred on the heading (360 = all round)")
-    ray_range: float = setting(50.0, Real(0.0, lo_open=True),
+    ray_range: float = setting(50.0, Real(0.0, 1000.0, lo_open=True),
                                "ray length, metres (the normalising constant of the ray readings)")
-    max_steps: int = setting(2000, Integer(1), "truncation after this many policy steps")
-    physics_hz: float = setting(60.0, Real(0.0, lo_open=True),
-                                "physics rate (sub-steps per second); a whole multiple of `policy_hz`")
-    policy_hz: float = setting(20.0, Real(0.0, lo_open=True),
+    max_steps: int = setting(2000, Integer(1, 10_000_000), "truncation after this many policy steps")
+    physics_hz: float = setting(60.0, Real(10.0, 1000.0),
+                                "physics rate (sub-steps per second); a whole multiple of `policy_hz` (below 10 Hz "
+                                "the car's tyre model is unstable)")
+    policy_hz: float = setting(20.0, Real(1.0, 1000.0),
                                "policy (action) rate, steps per second; also the render frame rate")
     terminate_on_collision: bool = setting(True, Flag(),
                                            "end the episode when the car touches a wall or obstacle")
-    collision_penalty: float = setting(10.0, Real(), "reward subtracted for each new contact with a wall or "
-                                                     "obstacle")
-    contact_penalty: float = setting(0.0, Real(), "reward subtracted at every step that ends with the car "
-                                                  "touching a wall or obstacle (with `terminate_on_collision="
-                                                  "False`: riding along a wall costs more than one contact)")
-    progress_reward: float = setting(100.0, Real(), "reward for driving one full track length forward (scaled "
-                                                    "per metre of progress)")
-    time_penalty: float = setting(0.0, Real(), "reward subtracted at every step")
-    action_delay: int = setting(0, Integer(0), "actuator delay in policy steps: each action takes effect this "
-                                               "many steps later (zeros before the first ones arrive)")
-    start_noise: float = setting(1.0, Real(0.0), "scale of the random start perturbation drawn at reset: up to "
-                                                 "+-0.5 m sideways and +-3 degrees of heading at 1.0; 0 starts "
-                                                 "exactly at the start pose")
+    collision_penalty: float = setting(10.0, Real(-MAX_REWARD, MAX_REWARD),
+                                       "reward subtracted for each new contact with a wall or obstacle")
+    contact_penalty: float = setting(0.0, Real(-MAX_REWARD, MAX_REWARD),
+                                     "reward subtracted at every step that ends with the car touching a wall or "
+                                     "obstacle (with `terminate_on_collision=False`: riding along a wall costs more "
+                                     "than one contact)")
+    progress_reward: float = setting(100.0, Real(-MAX_REWARD, MAX_REWARD),
+                                     "reward for driving one full track length forward (scaled per metre of progress)")
+    time_penalty: float = setting(0.0, Real(-MAX_REWARD, MAX_REWARD), "reward subtracted at every step")
+    action_delay: int = setting(0, Integer(0, 1000), "actuator delay in policy steps: each action takes effect this "
+                                                     "many steps later (zeros before the first ones arrive)")
+    start_noise: float = setting(1.0, Real(0.0, 4.0), "scale of the random start perturbation drawn at reset: up to "
+                                                      "+-0.5 m sideways and +-3 degrees of heading at 1.0; 0 starts "
+                                                      "exactly at the start pose")
     randomize: Any = setting("none", Custom(_check_randomize, "`\"none\"`, `\"mild\"`, `\"full\"` or a table of "
                                                               "ranges"),
                              "domain randomisation: track width, friction, sensor noise and dropout, actuator "
@@ -285,7 +301,7 @@ class EnvConfig:
                                "video")
     render_view: str = setting("track", Choice(("track", "chase")),
                                "`\"track\"` (the whole track) or `\"chase\"` (follows the car, heading up)")
-    track_seed_range: Any = setting((0, 1_000_000), Custom(_check_seed_range, "`(low, high)`, 0 <= low < high"),
+    track_seed_range: Any = setting((0, 1_000_000), Custom(_check_seed_range, "`(low, high)` integers, 0 <= low < high <= 2**63"),
                                     "`RandomTrack-v0` only: generator seeds are drawn from `[low, high)`")
 
     def __post_init__(self) -> None:

@@ -15,7 +15,8 @@ import math
 import numpy as np
 
 from .car import G
-from .tracks import Track, _vertex_curvature
+from .polyline import vertex_curvature
+from .tracks import Track
 
 __all__ = ["ReferenceDriver"]
 
@@ -109,7 +110,7 @@ class ReferenceDriver:
         seg = np.hypot(d[:, 0], d[:, 1])
         self._seg = seg.tolist()
         # curvature-limited speeds, smoothed, then a backward braking pass (twice round)
-        k = np.abs(_vertex_curvature(path))
+        k = np.abs(vertex_curvature(path))
         k = np.maximum.reduce([np.roll(k, j) for j in range(-3, 4)])
         self._friction = sim.car.friction
         mu = car.mu * self._friction

@@ -18,6 +18,10 @@ Where new features go:
 - settings drawn at every reset (domain randomisation): :meth:`DriveEnv._draw_episode_settings`,
   the one place that draws them from ``self.np_random``, *after* the start pose, so that with the
   defaults the random stream and every trajectory stay as they are.
+
+Why this module is long: 60 of its lines are :class:`DriveEnv`'s docstring (the Gymnasium
+tables of its spaces, reward, episode end and info) and 40 the module's; the rest is one episode's
+reset, step, observation and info, which belong together.
 """
 
 from __future__ import annotations

@@ -4,8 +4,9 @@ A track file is TOML::
 
     name = "oval"                      # str, required
     description = "An easy oval."      # str, optional
-    width = 14.0                       # metres between the two walls, required, > 0
-    centerline = [[0.0, 0.0], [50.0, 0.0], ...]   # closed polyline in metres, required
+    width = 14.0                       # metres between the two walls, required, 0 < width <= 100
+    centerline = [[0.0, 0.0], [50.0, 0.0], ...]   # closed polyline in metres, required: at most
+                                       # 10,000 points, 25 km around, |x| and |y| <= 100 km
     smooth = true                      # optional (default true): a centripetal Catmull-Rom
                                        # spline through the points, resampled every ~2 m;
                                        # false: straight segments between the points, which
@@ -24,13 +25,18 @@ A track file is TOML::
     length = 2.0                       # metres, > 0
     width = 1.0                        # metres, > 0
     angle = 0.0                        # degrees (world frame with x, y; track frame with s)
+                                       # a box must stand on the track and leave 2 m beside it
 
-The centreline is closed: the last point joins the first (repeating the first point at the
-end is allowed). A file that is not valid raises :class:`TrackError`, whose message names
+The file is UTF-8 (as TOML requires). The centreline is closed: the last point joins the
+first (repeating the first point at the end is allowed). A file that is not valid raises :class:`TrackError`, whose message names
 the file, the field and the problem, e.g. ``oval.toml: centerline: self-intersecting
 (segments 3 and 17 cross)``.
 
 Everything is in SI units: metres, and degrees only in files (radians in code).
+
+Why this module is long: a track's schema, its checks and the errors that name a file's field
+are one job (what makes a valid track), and splitting them would scatter the schema; the pure
+polyline geometry they use lives in :mod:`drivesim.polyline`.
 """
 
 from __future__ import annotations
@@ -44,6 +50,8 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+
+from .polyline import catmull_rom_closed, crossing_pairs, densify, vertex_curvature
 
 __all__ = [
     "Track",
@@ -63,6 +71,15 @@ TRACK_DIR = Path(__file__).with_name("track_files")
 SAMPLE_SPACING = 2.0
 #: smallest radius of curvature a centreline may have, whatever its width, metres
 MIN_RADIUS = 5.0
+#: the largest track: centreline length (m), control points, coordinates (|x|, |y|, m), width (m).
+#: 25 km is ten times the longest built-in track and builds in well under a second; beyond it
+#: the 2 m resampling and the wall shapes would take minutes and gigabytes
+MAX_LENGTH = 25_000.0
+MAX_POINTS = 10_000
+MAX_COORDINATE = 100_000.0
+MAX_WIDTH = 100.0
+#: an obstacle must leave this much free width beside it (the car is 1.8 m wide), metres
+MIN_GAP = 2.0
 
 _TOP_LEVEL_KEYS = {"name", "description", "width", "centerline", "smooth", "start", "obstacles"}
 _OBSTACLE_KEYS = {"x", "y", "s", "offset", "length", "width", "angle"}
@@ -129,7 +146,7 @@ class Track:
         self.headings = np.arctan2(self.tangents[:, 1], self.tangents[:, 0])
         self.cum_s = np.concatenate([[0.0], np.cumsum(self.seg_len)])
         self.length = float(self.cum_s[-1])
-        self.curvature = _vertex_curvature(pts)
+        self.curvature = vertex_curvature(pts)
 
     # -- geometry helpers -------------------------------------------------------------
     @property
@@ -211,8 +228,10 @@ class Track:
         src = source or name
         raw = _check_points(src, points)
         width = _check_number(src, "width", width, positive=True)
+        if width > MAX_WIDTH:
+            raise _err(src, "width", f"{width:g} m is wider than the largest track width, {MAX_WIDTH:g} m")
         _check_polyline_simple(src, raw)
-        pts = _catmull_rom_closed(raw, SAMPLE_SPACING) if smooth else _densify(raw, SAMPLE_SPACING)
+        pts = catmull_rom_closed(raw, SAMPLE_SPACING) if smooth else densify(raw, SAMPLE_SPACING)
         _check_curvature(src, pts, raw, width, min_radius)
         track = cls(str(name), float(width), pts, raw, (), None, description, src)
         _check_edges(src, track)
@@ -251,12 +270,17 @@ def _check_points(src: str, points: Any) -> np.ndarray:
         points = points.tolist()
     if not isinstance(points, (list, tuple)):
         raise _err(src, "centerline", f"must be a list of [x, y] points, got {type(points).__name__}")
+    if len(points) > MAX_POINTS:
+        raise _err(src, "centerline", f"too many points: {len(points):,} (at most {MAX_POINTS:,})")
     out = []
     for i, p in enumerate(points):
         if not isinstance(p, (list, tuple)) or len(p) != 2 or not all(_is_number(c) for c in p):
             raise _err(src, "centerline", f"point {i} must be [x, y] with two numbers, got {p!r}")
         if not all(math.isfinite(float(c)) for c in p):
             raise _err(src, "centerline", f"point {i} is not finite: {p!r}")
+        if not all(abs(float(c)) <= MAX_COORDINATE for c in p):
+            raise _err(src, "centerline", f"point {i} {p!r} is more than {MAX_COORDINATE:,.0f} m from the origin "
+                       "on an axis (coordinates are metres)")
         out.append((float(p[0]), float(p[1])))
     if len(out) >= 2 and out[0] == out[-1]:
         out = out[:-1]
@@ -267,78 +291,18 @@ def _check_points(src: str, points: Any) -> np.ndarray:
     if np.any(d < 1e-6):
         i = int(np.argmax(d < 1e-6))
         raise _err(src, "centerline", f"points {i} and {(i + 1) % len(arr)} coincide")
+    if d.sum() > MAX_LENGTH:
+        raise _err(src, "centerline", f"too long: {d.sum() / 1000:,.1f} km around (at most {MAX_LENGTH / 1000:g} km; "
+                   "coordinates are metres)")
     return arr
-
-
-def _segments_cross(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> np.ndarray:
-    """Proper-or-touching intersection test, vectorised over broadcast arrays of shape (..., 2)."""
-
-    def orient(p, q, r):
-        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
-
-    o1 = orient(a0, a1, b0)
-    o2 = orient(a0, a1, b1)
-    o3 = orient(b0, b1, a0)
-    o4 = orient(b0, b1, a1)
-    return (o1 * o2 <= 0) & (o3 * o4 <= 0) & ~((o1 == 0) & (o2 == 0))
-
-
-def _crossing_pairs(p0: np.ndarray, p1: np.ndarray, adjacent: int, closed_n: int | None = None,
-                    ring_ids: np.ndarray | None = None, first_only: bool = True) -> list[tuple[int, int]]:
-    """Index pairs (i < j), sorted, of segments p0[i]-p1[i] and p0[j]-p1[j] that cross, skipping
-    pairs within ``adjacent`` indices of each other on the same ring (rings of length closed_n).
-
-    Sweep on x: segments sorted by their left end are compared, a chunk at a time, only with
-    the later ones that start before the chunk's right-most end.
-    """
-    m = len(p0)
-    lo = np.minimum(p0, p1)
-    hi = np.maximum(p0, p1)
-    ring = np.zeros(m, dtype=np.int64) if ring_ids is None else np.asarray(ring_ids)
-    n = closed_n or m
-    pos = np.arange(m) % n
-    order = np.argsort(lo[:, 0], kind="stable")
-    lo_s, hi_s, ring_s, pos_s = lo[order], hi[order], ring[order], pos[order]
-    found: list[tuple[int, int]] = []
-    chunk = 128
-    for c0 in range(0, m, chunk):
-        c1 = min(c0 + chunk, m)
-        e = int(np.searchsorted(lo_s[:, 0], hi_s[c0:c1, 0].max(), side="right"))
-        a = np.arange(c0, c1)[:, None]
-        b = np.arange(c0, e)[None, :]
-        ov = ((b > a) & (lo_s[b, 0] <= hi_s[a, 0]) & (lo_s[b, 1] <= hi_s[a, 1]) & (hi_s[b, 1] >= lo_s[a, 1]))
-        dpos = np.abs(pos_s[a] - pos_s[b])
-        dpos = np.minimum(dpos, n - dpos)
-        ov &= ~((ring_s[a] == ring_s[b]) & (dpos <= adjacent))
-        ii, jj = np.nonzero(ov)
-        if len(ii) == 0:
-            continue
-        ia = order[ii + c0]
-        jb = order[jj + c0]
-        hit = _segments_cross(p0[ia], p1[ia], p0[jb], p1[jb])
-        for x, y in zip(ia[hit], jb[hit]):
-            found.append((int(min(x, y)), int(max(x, y))))
-    found.sort()
-    return found[:1] if first_only else found
 
 
 def _check_polyline_simple(src: str, pts: np.ndarray) -> None:
     p1 = np.roll(pts, -1, axis=0)
-    pairs = _crossing_pairs(pts, p1, adjacent=1)
+    pairs = crossing_pairs(pts, p1, adjacent=1)
     if pairs:
         i, j = pairs[0]
         raise _err(src, "centerline", f"self-intersecting (segments {i} and {j} cross)")
-
-
-def _vertex_curvature(pts: np.ndarray) -> np.ndarray:
-    """Signed curvature (1/m, left positive) at each vertex of a closed polyline."""
-    d_in = pts - np.roll(pts, 1, axis=0)
-    d_out = np.roll(pts, -1, axis=0) - pts
-    a_in = np.arctan2(d_in[:, 1], d_in[:, 0])
-    a_out = np.arctan2(d_out[:, 1], d_out[:, 0])
-    turn = (a_out - a_in + np.pi) % (2 * np.pi) - np.pi
-    ds = 0.5 * (np.hypot(*d_in.T) + np.hypot(*d_out.T))
-    return turn / ds
 
 
 def _nearest_control(raw: np.ndarray, p: np.ndarray) -> int:
@@ -346,7 +310,7 @@ def _nearest_control(raw: np.ndarray, p: np.ndarray) -> int:
 
 
 def _check_curvature(src: str, pts: np.ndarray, raw: np.ndarray, width: float, min_radius: float | None) -> None:
-    k = np.abs(_vertex_curvature(pts))
+    k = np.abs(vertex_curvature(pts))
     # smooth over 3 samples so that a single kink is judged by its neighbourhood
     k3 = (np.roll(k, 1) + k + np.roll(k, -1)) / 3
     i = int(np.argmax(k3))
@@ -371,7 +335,7 @@ def _check_edges(src: str, track: Track) -> None:
     p0 = np.concatenate([left, right])
     p1 = np.concatenate([np.roll(left, -1, axis=0), np.roll(right, -1, axis=0)])
     ring = np.repeat([0, 1], n)
-    pairs = _crossing_pairs(p0, p1, adjacent=2, closed_n=n, ring_ids=ring)
+    pairs = crossing_pairs(p0, p1, adjacent=2, closed_n=n, ring_ids=ring)
     if pairs:
         i, j = pairs[0]
         a = _nearest_control(track.control_points, track.centerline[i % n])
@@ -427,6 +391,7 @@ def parse_obstacles(obstacles: Any, track: Track, src: str = "obstacles") -> lis
     for i, ob in enumerate(obstacles):
         fld = f"obstacles[{i}]"
         if isinstance(ob, Obstacle):
+            _check_obstacle_fits(src, fld, ob, track)
             out.append(ob)
             continue
         if not isinstance(ob, Mapping):
@@ -453,95 +418,26 @@ def parse_obstacles(obstacles: Any, track: Track, src: str = "obstacles") -> lis
                     raise _err(src, fld, f"missing {k!r} (or give s and offset)")
             x = _check_number(src, f"{fld}.x", ob["x"])
             y = _check_number(src, f"{fld}.y", ob["y"])
-        out.append(Obstacle(x, y, length, wid, ang))
+        ob = Obstacle(x, y, length, wid, ang)
+        _check_obstacle_fits(src, fld, ob, track)
+        out.append(ob)
     return out
 
 
-# ----------------------------------------------------------------------------------------
-# interpolation
-
-
-def simplify_closed(pts: np.ndarray, tol: float = 0.02, max_run: int = 24) -> np.ndarray:
-    """Drop vertices of the closed polyline ``pts`` while every dropped vertex stays within
-    ``tol`` metres of the chord that replaces it (at most ``max_run`` segments merged)."""
-    p = pts.tolist()
-    n = len(p)
-    keep = [0]
-    i = 0
-    while True:
-        ax, ay = p[i]
-        best = i + 1
-        for j in range(i + 2, min(i + max_run, n) + 1):
-            bx, by = p[j % n]
-            dx, dy = bx - ax, by - ay
-            length = math.hypot(dx, dy)
-            if length < 1e-9:
-                break
-            ok = True
-            for k in range(i + 1, j):
-                qx, qy = p[k]
-                if abs((qx - ax) * dy - (qy - ay) * dx) > tol * length:
-                    ok = False
-                    break
-            if not ok:
-                break
-            best = j
-        if best >= n:
-            break
-        keep.append(best)
-        i = best
-    return pts[keep]
-
-
-def _densify(pts: np.ndarray, spacing: float) -> np.ndarray:
-    out = []
-    n = len(pts)
-    for i in range(n):
-        a, b = pts[i], pts[(i + 1) % n]
-        m = max(1, int(math.ceil(np.hypot(*(b - a)) / spacing)))
-        t = np.arange(m)[:, None] / m
-        out.append(a + (b - a) * t)
-    return np.concatenate(out)
-
-
-def _catmull_rom_closed(pts: np.ndarray, spacing: float) -> np.ndarray:
-    """Centripetal Catmull-Rom spline through the closed polygon ``pts``, sampled about every
-    ``spacing`` metres (the control points themselves are kept).
-
-    The knot values are computed per segment in Python floats and the samples all at once
-    (the same floating-point operations, element by element, as a per-segment loop)."""
-    n = len(pts)
-    rows = []  # per segment: t1, t2, t3, m
-    for i in range(n):
-        p0, p1, p2, p3 = pts[(i - 1) % n], pts[i], pts[(i + 1) % n], pts[(i + 2) % n]
-        seg = float(np.hypot(*(p2 - p1)))
-        m = max(1, int(math.ceil(seg / spacing)))
-        t1 = 0.0 + max(np.hypot(*(p1 - p0)), 1e-9) ** 0.5
-        t2 = t1 + max(seg, 1e-9) ** 0.5
-        t3 = t2 + max(np.hypot(*(p3 - p2)), 1e-9) ** 0.5
-        rows.append((t1, t2, t3, m))
-    t1s = np.array([r[0] for r in rows])
-    t2s = np.array([r[1] for r in rows])
-    t3s = np.array([r[2] for r in rows])
-    ms = np.array([r[3] for r in rows])
-    seg_of = np.repeat(np.arange(n), ms)
-    k = np.arange(len(seg_of)) - np.repeat(np.cumsum(ms) - ms, ms)
-    t1 = t1s[seg_of][:, None]
-    t2 = t2s[seg_of][:, None]
-    t3 = t3s[seg_of][:, None]
-    m = ms[seg_of][:, None]
-    t0 = 0.0
-    t = t1 + (t2 - t1) * k[:, None].astype(np.float64) / m
-    p0 = pts[(seg_of - 1) % n]
-    p1 = pts[seg_of]
-    p2 = pts[(seg_of + 1) % n]
-    p3 = pts[(seg_of + 2) % n]
-    a1 = (t1 - t) / (t1 - t0) * p0 + (t - t0) / (t1 - t0) * p1
-    a2 = (t2 - t) / (t2 - t1) * p1 + (t - t1) / (t2 - t1) * p2
-    a3 = (t3 - t) / (t3 - t2) * p2 + (t - t2) / (t3 - t2) * p3
-    b1 = (t2 - t) / (t2 - t0) * a1 + (t - t0) / (t2 - t0) * a2
-    b2 = (t3 - t) / (t3 - t1) * a2 + (t - t1) / (t3 - t1) * a3
-    return (t2 - t) / (t2 - t1) * b1 + (t - t1) / (t2 - t1) * b2
+def _check_obstacle_fits(src: str, fld: str, ob: Obstacle, track: Track) -> None:
+    """An obstacle must stand (at least partly) on the track and leave room to pass it."""
+    i, _, _ = track.project(ob.x, ob.y)
+    lateral = (ob.corners() - track.centerline[i]) @ track.normals[i]  # corners' offsets, left positive
+    lo, hi = float(lateral.min()), float(lateral.max())
+    hw = track.half_width
+    if lo >= hw or hi <= -hw:
+        beyond = lo - hw if lo >= hw else -hw - hi
+        raise _err(src, fld, f"off the track: the whole box is {beyond:.1f} m beyond the track's "
+                   f"{'left' if lo >= hw else 'right'} edge (at ({ob.x:g}, {ob.y:g}))")
+    gap = max(hw - hi, lo + hw)
+    if gap < MIN_GAP:
+        raise _err(src, fld, f"blocks the track: it leaves {max(gap, 0.0):.1f} m free beside it on the {track.width:g} m-"
+                   f"wide track at ({ob.x:g}, {ob.y:g}); the car needs {MIN_GAP:g} m")
 
 
 # ----------------------------------------------------------------------------------------
@@ -592,6 +488,9 @@ def _load_file(path: Path) -> Track:
     try:
         with open(path, "rb") as f:
             data = tomllib.load(f)
+    except UnicodeDecodeError as e:
+        raise TrackError(f"{src}: (file): not UTF-8 text ({e.reason} at byte {e.start}); a track file is TOML, "
+                         "which is UTF-8") from None
     except tomllib.TOMLDecodeError as e:
         raise TrackError(f"{src}: (file): not valid TOML: {e}") from None
     except OSError as e:

@@ -26,7 +26,8 @@ import pymunk
 from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC
 from .chipmunk import AVAILABLE as _RAW, ffi as _ffi, lib as _lib
 from .config import EnvConfig, EnvConfigError
-from .tracks import Track, TrackError, check_start, load_track, parse_obstacles, parse_start, simplify_closed
+from .polyline import simplify_closed
+from .tracks import Track, TrackError, check_start, load_track, parse_obstacles, parse_start
 
 __all__ = ["World", "QuerySpace", "Contacts", "WALL_RADIUS", "TrackSettingError", "resolve_track"]
 

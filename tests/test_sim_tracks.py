@@ -157,7 +157,7 @@ def test_generator_always_gives_valid_tracks():
 
 
 def test_wall_simplification_stays_within_tolerance():
-    from drivesim.tracks import simplify_closed
+    from drivesim.polyline import simplify_closed
 
     for name in list_tracks():
         left, _ = load_track(name).edges()
