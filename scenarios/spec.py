@@ -64,6 +64,10 @@ A suite file (``scenarios/suites/*.toml``)::
     lap_time = {abs = 0.1, rel = 0.05}
 
 Every error names the file, the field and the problem: :class:`ScenarioError`.
+
+Why this module is long: its first 60 lines are the schema above, and the checks of both file
+kinds (scenarios and suites: fields, seeds, criteria, tolerances) are one job; the env settings
+are checked by their owners (``drivesim.check_env_kwargs``, ``scenarios.highway``).
 """
 
 from __future__ import annotations
