@@ -76,12 +76,9 @@ def writable_dir(path: str | os.PathLike, option: str) -> Path:
 
 
 def register_envs() -> None:
-    """Import the packages that register Gymnasium ids, if they are importable."""
+    """Import the packages that register Gymnasium ids (the project's own: always installed)."""
     for name in TRUSTED_ENV_MODULES:
-        try:
-            __import__(name)
-        except ImportError:
-            pass
+        __import__(name)
 
 
 def check_env(env_id: str) -> None:
@@ -138,10 +135,7 @@ def make_env(env_id: str, env_kwargs: dict, **extra):
 
     register_envs()
     if ":" not in env_id and env_id not in gym.registry:
-        try:  # highway-env's ids (racetrack-v0, ...) are registered when it is imported
-            import highway_env  # noqa: F401
-        except ImportError:
-            pass
+        import highway_env  # noqa: F401  (a dependency: its ids, racetrack-v0 ..., are registered on import)
     try:
         return gym.make(env_id, **env_kwargs, **extra)
     except gym.error.Error as err:
