@@ -269,8 +269,7 @@ class EnvConfig:
                                "ray length, metres (the normalising constant of the ray readings)")
     max_steps: int = setting(2000, Integer(1, 10_000_000), "truncation after this many policy steps")
     physics_hz: float = setting(60.0, Real(10.0, 1000.0),
-                                "physics rate (sub-steps per second); a whole multiple of `policy_hz` (below 10 Hz "
-                                "the car's tyre model is unstable)")
+                                "physics rate (sub-steps per second); a whole multiple of `policy_hz`")
     policy_hz: float = setting(20.0, Real(1.0, 1000.0),
                                "policy (action) rate, steps per second; also the render frame rate")
     terminate_on_collision: bool = setting(True, Flag(),
