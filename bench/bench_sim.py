@@ -28,16 +28,23 @@ import warnings
 import numpy as np
 
 
-def bench_drivesim(steps: int, seed: int = 0) -> tuple[float, float]:
+def bench_drivesim(steps: int, seed: int = 0, warmup: int = 0, **env_kwargs) -> tuple[float, float]:
+    """``(env steps, simulated seconds)`` per wall second on the oval (``env_kwargs`` added),
+    after ``warmup`` unmeasured steps."""
     import gymnasium as gym
 
     import drivesim  # noqa: F401
 
-    env = gym.make("drivesim/Track-v0", track="oval")
+    env = gym.make("drivesim/Track-v0", track="oval", **env_kwargs)
     rng = np.random.default_rng(seed)
     acts = rng.uniform(-1, 1, (1024, 2)).astype(np.float32)
     acts[:, 0] *= 0.3  # mostly forward driving, with crashes and resets now and then
     acts[:, 1] = np.abs(acts[:, 1])
+    env.reset(seed=seed)
+    for i in range(warmup):
+        _, _, term, trunc, _ = env.step(acts[i & 1023])
+        if term or trunc:
+            env.reset()
     env.reset(seed=seed)
     t = time.perf_counter()
     for i in range(steps):

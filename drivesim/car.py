@@ -38,6 +38,7 @@ CAT_CAR = 0b0100
 #: collision types
 COLL_CAR = 1
 COLL_STATIC = 2
+COLL_TRAFFIC = 3  # the cars of a drivesim.fleet.Fleet
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,25 @@ class CarParams:
         return self.wheelbase - self.cg_to_front
 
 
+def car_moment(p: CarParams) -> float:
+    """The car body's moment of inertia (a box, plus 10% for the load's spread)."""
+    return pymunk.moment_for_box(p.mass, (p.length, p.width)) * 1.1
+
+
+def tyre_constants(p: CarParams, friction: float, dt: float) -> tuple:
+    """The per-sub-step constants of the tyre model for ``dt`` seconds (shared by
+    :meth:`Car.substep` and the traffic kernel, :mod:`drivesim._fleet_kernels`)."""
+    mu_eff = p.mu * float(friction)
+    m = p.mass
+    n_front = m * G * p.cg_to_rear / p.wheelbase
+    n_rear = m * G * p.cg_to_front / p.wheelbase
+    return (p.steer_rate * dt, p.max_steer, p.max_drive_force, p.max_power, p.max_brake_force,
+            p.max_reverse_force, p.max_reverse_speed, mu_eff * p.mass * G, p.drag, p.rolling * p.mass * G,
+            1.0 / m, 1.0 / car_moment(p), p.cg_to_front, p.cg_to_rear, mu_eff * n_front * dt,
+            mu_eff * n_rear * dt, p.max_speed * p.max_speed, p.max_speed,
+            p.traction_limit * mu_eff * p.mass * G, mu_eff * dt * p.cg_height / p.wheelbase)
+
+
 class Car:
     """A pymunk car in ``space``; call :meth:`set_controls` then :meth:`substep` (which also
     steps the space) once per physics sub-step."""
@@ -79,7 +99,7 @@ class Car:
         self.space = space
         self.friction = float(friction)
         self.group = group
-        self.moment = pymunk.moment_for_box(p.mass, (p.length, p.width)) * 1.1
+        self.moment = car_moment(p)
         self.body: pymunk.Body | None = None
         self.shape: pymunk.Poly | None = None
         self.steer = 0.0  # rad, current road-wheel angle
@@ -257,12 +277,7 @@ class Car:
             self._fresh = False
 
     def _constants(self, dt: float) -> tuple:
-        p = self.p
-        return (dt, p.steer_rate * dt, p.max_steer, p.max_drive_force, p.max_power, p.max_brake_force,
-                p.max_reverse_force, p.max_reverse_speed, self.mu_eff * p.mass * G, p.drag, p.rolling * p.mass * G,
-                self.inv_m, self.inv_i, p.cg_to_front, p.cg_to_rear, self.mu_eff * self.n_front * dt,
-                self.mu_eff * self.n_rear * dt, p.max_speed * p.max_speed, p.max_speed,
-                p.traction_limit * self.mu_eff * p.mass * G, self.mu_eff * dt * p.cg_height / p.wheelbase)
+        return (dt,) + tyre_constants(self.p, self.friction, dt)
 
     def read_state(self) -> tuple[float, float, float, float]:
         """``(x, y, heading, signed forward speed)``, read cheaply."""
@@ -274,6 +289,16 @@ class Car:
             return pos.x, pos.y, ang, v.x * math.cos(ang) + v.y * math.sin(ang)
         x, y = self.body.position  # pragma: no cover
         return x, y, self.body.angle, self.speed  # pragma: no cover
+
+    def read_pose_velocity(self) -> tuple[float, float, float, float, float]:
+        """``(x, y, heading, vx, vy)``, read cheaply."""
+        if _RAW:
+            cb = self._cbody
+            pos = _lib.cpBodyGetPosition(cb)
+            v = _lib.cpBodyGetVelocity(cb)
+            return pos.x, pos.y, _lib.cpBodyGetAngle(cb), v.x, v.y
+        (x, y), (vx, vy) = self.body.position, self.body.velocity  # pragma: no cover
+        return x, y, self.body.angle, vx, vy  # pragma: no cover
 
     # -- state -------------------------------------------------------------------------
     @property

@@ -12,7 +12,7 @@ public API instead (``ffi`` and ``lib`` are then None).
 
 from __future__ import annotations
 
-__all__ = ["AVAILABLE", "ffi", "lib", "FUNCTIONS"]
+__all__ = ["AVAILABLE", "BATCH_AVAILABLE", "ffi", "lib", "FUNCTIONS", "BATCH_FUNCTIONS"]
 
 #: every Chipmunk function drivesim calls through the binding
 FUNCTIONS = (
@@ -27,13 +27,19 @@ FUNCTIONS = (
     "cpShapeGetSpace",
 )
 
+#: pymunk's batch API entry points (:mod:`drivesim.fleet` reads and writes every body in one call)
+BATCH_FUNCTIONS = ("cpSpaceEachBody", "pmSpaceBodyGetIteratorFuncBatched", "pmSpaceBodySetIteratorFuncBatched",
+                   "pmFloatArrayNew", "pmIntArrayNew", "cpShapeGetFilter")
+
 try:
     from pymunk._chipmunk_cffi import ffi, lib
 
     AVAILABLE = all(hasattr(lib, name) for name in FUNCTIONS)
+    BATCH_AVAILABLE = AVAILABLE and all(hasattr(lib, name) for name in BATCH_FUNCTIONS)
 except Exception:  # pragma: no cover (a pymunk without the binding)
     ffi = lib = None
-    AVAILABLE = False
+    AVAILABLE = BATCH_AVAILABLE = False
 
 if not AVAILABLE:  # pragma: no cover
     ffi = lib = None
+    BATCH_AVAILABLE = False

@@ -210,6 +210,21 @@ def _check_randomize(key: str, v: Any) -> Any:
     return Randomization.parse(v)
 
 
+def _check_traffic(key: str, v: Any) -> Any:
+    """The form only (an int or a list of tables); the cars are checked against the track by
+    :func:`drivesim.world.resolve_traffic`."""
+    if v is None:
+        return v
+    if _is_int(v):
+        if not 0 <= v <= 256:
+            raise EnvConfigError(key, v, "must be a number of cars between 0 and 256, or a list of tables")
+        return int(v)
+    if isinstance(v, (list, tuple)) and all(isinstance(c, Mapping) for c in v):
+        return tuple(dict(c) for c in v)
+    raise EnvConfigError(key, v, "must be an int (cars spread around the track) or a list of tables "
+                         "{s, offset, speed, behaviour, ...}")
+
+
 def _check_render_size(key: str, v: Any) -> tuple[int, int]:
     rs = (int(v), int(v)) if _is_int(v) else v
     if (not isinstance(rs, (tuple, list)) or len(rs) != 2
@@ -255,6 +270,12 @@ class EnvConfig:
                              "`length, width, angle`); each must stand on the track and leave 2 m beside it")
     start: Any = setting(None, Custom(_check_start, "`(x, y, heading)` or `{x, y, heading}`"),
                          "start pose override: `(x, y, heading_degrees)` or `{\"x\":, \"y\":, \"heading\":}`")
+    traffic: Any = setting(None, Custom(_check_traffic, "int 0..256, or list of tables"),
+                           "traffic cars: an int N (spread evenly round the track, default behaviour) or a list "
+                           "of tables `{s, offset, speed, behaviour, ...}` (see `drivesim.traffic`); replaces "
+                           "the track file's `traffic`; `None` keeps the track file's")
+    ray_hit_info: bool = setting(False, Flag(), "add to the observation, per ray, what it hit (0 nothing, 1/3 wall, "
+                                                "2/3 obstacle, 1 car) and a car's closing speed / 50 m/s")
     friction: Any = setting(1.0, Custom(_check_friction, "number, 0 (excluded) to 5, or `(low, high)` within it"),
                             "tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or `(low, high)`: "
                             "a value drawn uniformly from `self.np_random` at every reset (domain "

@@ -1,6 +1,10 @@
 """A classical reference driver: pure pursuit on the centreline with curvature-based speed
 control, steering around obstacles. It proves tracks drivable and gives a lap-time baseline.
 
+With traffic (:mod:`drivesim.traffic`) it follows a slower car ahead by the IDM law at a safe
+gap, and passes it on the side with room where the road is wide enough (the other cars'
+positions are read from the env's fleet, as a driver with eyes would see them).
+
     env = gymnasium.make("drivesim:drivesim/Track-v0", track="oval")
     driver = drivesim.ReferenceDriver(env)
     obs, info = env.reset(seed=0)
@@ -14,6 +18,7 @@ import math
 
 import numpy as np
 
+from ._fleet_kernels import idm
 from .car import G
 from .polyline import vertex_curvature
 from .tracks import Track
@@ -46,6 +51,7 @@ class ReferenceDriver:
         self._obstacles: list | None = None
         self._friction: float | None = None
         self._idx = None
+        self._traffic = _TrafficPlanner()
 
     @property
     def _sim(self):
@@ -53,6 +59,7 @@ class ReferenceDriver:
 
     def reset(self) -> None:
         self._idx = None
+        self._traffic.reset()
 
     # -- planning ----------------------------------------------------------------------
     def _plan(self) -> None:
@@ -104,6 +111,9 @@ class ReferenceDriver:
                     offset[i] = target * w
         path = track.centerline + track.normals * offset[:, None]
         self._path = path
+        self._offset = offset.tolist()
+        self._nx = track.normals[:, 0].tolist()
+        self._ny = track.normals[:, 1].tolist()
         self._px = path[:, 0].tolist()
         self._py = path[:, 1].tolist()
         d = np.roll(path, -1, axis=0) - path
@@ -167,11 +177,21 @@ class ReferenceDriver:
             j = (j + 1) % n
             if j == i:
                 break
-        tx, ty = self._px[j] - rx, self._py[j] - ry
+        fleet = getattr(sim, "fleet", None)
+        shift = accel = None
+        if fleet is not None:
+            shift, accel = self._traffic(sim, self, i, x, y, v)
+            reversing = self._traffic.reversing  # boxed in behind a car it turned out round too late
+        if shift:  # beside the planned path, to pass a car
+            tx, ty = self._px[j] + shift * self._nx[j] - rx, self._py[j] + shift * self._ny[j] - ry
+        else:
+            tx, ty = self._px[j] - rx, self._py[j] - ry
         alpha = math.atan2(-tx * s + ty * c, tx * c + ty * s)
         dist = math.hypot(tx, ty)
         delta = math.atan2(2.0 * p.wheelbase * math.sin(alpha), max(dist, 1e-3))
         steer = max(-1.0, min(1.0, delta / p.max_steer))
+        if fleet is not None and reversing:  # back up straight, for room to turn out
+            return np.array([0.0, -0.5], dtype=np.float32)
         # speed target: the slowest planned speed over the next ~0.6 s
         horizon = max(4.0, 0.6 * abs(v))
         vt = self._v[i]
@@ -181,4 +201,87 @@ class ReferenceDriver:
             j = (j + 1) % n
             vt = min(vt, self._v[j])
         throttle = max(-1.0, min(1.0, 0.6 * (vt - v)))
+        if accel is not None:  # following a car: the IDM's acceleration towards vt, as a throttle
+            # wait far enough behind a (nearly) stopped car to steer round it later; edging out
+            # round the car being passed: creep closer to it (the gap less the room the car
+            # needs to finish moving across)
+            gap, closing, lead_speed, edging_out = accel
+            s0 = 0.8 if edging_out else (10.0 if lead_speed < 2.0 else 3.0)
+            a = idm(v, vt, gap, closing, 0.3 if edging_out else 0.9, s0, 3.0, 3.0)
+            force = a * p.mass
+            follow = force / p.max_drive_force if a >= 0 else (force / p.max_brake_force if v > 0.5 else 0.0)
+            throttle = max(-1.0, min(throttle, follow))
         return np.array([steer, throttle], dtype=np.float32)
+
+
+class _TrafficPlanner:
+    """The reference driver's traffic rules: which car it follows, and whether and where it
+    moves across to pass it. ``__call__`` returns ``(shift, follow)``: metres to move beside
+    the planned path, and ``(gap, closing speed, its speed, edging out)`` to the car it follows (or
+    None; edging out: it is the car being passed, still partly in the way)."""
+
+    side_gap = 1.6  # wanted gap between the car's side and the car it passes, m
+    shift_rate = 2.5  # how fast it moves across, m/s
+    headway = 2.0  # a passing lane must be clear this many seconds of closing speed ahead
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.shift = 0.0
+        self.target = 0.0
+        self.passing = -1
+        self.reversing = False
+
+    def __call__(self, sim, driver, i: int, x: float, y: float, v: float):
+        fleet = sim.fleet
+        track = sim.track
+        p = sim.car.p
+        L = track.length
+        cx, cy = track.centerline[i]
+        nx, ny = track.normals[i]
+        d_me = (x - cx) * nx + (y - cy) * ny
+        base = driver._offset[i]
+        ds = (fleet.s - sim.progress.s + L / 2) % L - L / 2  # centre to centre, + ahead
+        band = p.width + 0.8
+        lane = base + self.target
+        near = (ds > 0) & (ds < 90.0)
+        in_way = near & ((np.abs(fleet.offset - d_me) < band) | (np.abs(fleet.offset - lane) < band))
+        leader = int(np.flatnonzero(in_way)[np.argmin(ds[in_way])]) if in_way.any() else -1
+        room = track.half_width - p.width / 2 - 0.7
+        if self.passing >= 0 and ds[self.passing] < -(p.length + 4.0) and self._clear(fleet, ds, base, band, v):
+            self.passing = -1
+            self.target = 0.0  # passed: back to the planned path
+        if leader >= 0 and leader != self.passing and fleet.speed[leader] < v - 1.0 or (
+                leader >= 0 and fleet.speed[leader] < 1.0 and leader != self.passing):
+            best = None
+            for side in (1.0, -1.0):
+                cand = fleet.offset[leader] + side * (p.width + self.side_gap)
+                if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ds[leader] + 30.0):
+                    if best is None or abs(cand - d_me) < abs(best - d_me):
+                        best = cand
+            if best is not None:
+                self.passing = leader
+                self.target = best - base
+        step = self.shift_rate * sim.step_dt
+        dl = self.target - self.shift
+        self.shift = self.target if abs(dl) <= step else self.shift + math.copysign(step, dl)
+        follow = None
+        self.reversing = self.reversing and leader >= 0 and leader == self.passing
+        clear_side = p.width + 0.3  # centre offsets this far apart: the car being passed is not in the way
+        if leader >= 0 and not (leader == self.passing and abs(fleet.offset[leader] - d_me) >= clear_side):
+            gap = float(ds[leader]) - p.length
+            edging_out = leader == self.passing
+            if edging_out:
+                gap -= 2.0 * (clear_side - abs(fleet.offset[leader] - d_me))
+                if gap < 1.0 and abs(v) < 0.5:
+                    self.reversing = True
+                elif gap > 6.0:
+                    self.reversing = False
+            follow = (gap, v - float(fleet.speed[leader]), float(fleet.speed[leader]), edging_out)
+        return self.shift, follow
+
+    def _clear(self, fleet, ds, lane: float, band: float, v: float, ahead: float = 25.0) -> bool:
+        """No car near ``lane`` from a little behind (more if it is faster) to ``ahead`` m ahead."""
+        behind = -8.0 - 3.0 * np.maximum(0.0, fleet.speed - v)
+        return not ((np.abs(fleet.offset - lane) < band) & (ds > behind) & (ds < ahead)).any()

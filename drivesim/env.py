@@ -36,11 +36,12 @@ from gymnasium import spaces
 
 from .car import Car, CarParams
 from .config import EnvConfig, UnknownSettingError, markdown_table
+from .fleet import Fleet
 from .progress import Progress
 from .randomize import track_key
-from .sensors import RaySensor
+from .sensors import HIT_CAR, RaySensor
 from .tracks import Track, generate_track
-from .world import WALL_RADIUS, World, resolve_track
+from .world import CONTACT_KINDS, WALL_RADIUS, World, resolve_track, resolve_traffic
 
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
 
@@ -119,7 +120,8 @@ class DriveEnv(gym.Env):
         them (a fixed track loaded, the obstacles and start placed) without building the world."""
         cfg = EnvConfig.from_kwargs(kwargs)
         if not cls.random_track:
-            resolve_track(cfg)
+            track = resolve_track(cfg)
+            resolve_traffic(cfg, track, track.start_pose)
         return cfg
 
     def __init__(self, **kwargs: Any):
@@ -131,8 +133,9 @@ class DriveEnv(gym.Env):
         self.dt = 1.0 / cfg.physics_hz
         self.step_dt = self.substeps * self.dt
         n = cfg.num_rays
-        low = np.concatenate([np.zeros(n), -np.ones(3)]).astype(np.float32)
-        high = np.ones(n + 3, dtype=np.float32)
+        low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else []))
+        low = low.astype(np.float32)
+        high = np.ones(len(low), dtype=np.float32)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self._renderer = None
@@ -142,6 +145,7 @@ class DriveEnv(gym.Env):
         self.time = 0.0  # simulated s since reset
         self.steps = 0
         self.collisions = 0
+        self.collisions_by = dict.fromkeys(CONTACT_KINDS, 0)  # the same collisions, by what was hit
         self.trail: list[tuple[float, float]] = []  # car positions (kept only when rendering)
         self.last_rays: list[float] | None = None  # the last observation's rays, fractions of ray_range
         self.randomization: dict[str, Any] = {}  # what randomize drew at the last reset (info["randomization"])
@@ -181,6 +185,9 @@ class DriveEnv(gym.Env):
         self.sensor = RaySensor(self.ray_space.space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1,
                                 nearest_space=self.space)
         self.progress = Progress(self.track)
+        cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)
+        self.fleet = Fleet(self.space, self.track, cars, self.car_params, self.car.friction) if cars else None
+        self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees
 
     def _place_cars(self) -> tuple[float, float, float]:
         """Put the cars at their start poses (the controlled car's perturbed by ``start_noise``,
@@ -236,13 +243,20 @@ class DriveEnv(gym.Env):
         x, y, h = self._place_cars()
         self._draw_episode_settings()
         self.car.reset(x, y, h)
+        fleet = self.fleet
+        if fleet is not None:  # after the car: the fleet finds every body's place in the space
+            if fleet.friction != self.car.friction:
+                fleet.set_friction(self.car.friction)
+            fleet.reset()
+            self._decide_traffic(x, y, 0.0)
         contacts = self.contacts
-        contacts.new = 0
+        contacts.clear()
         contacts.touching = 0
         self.progress.reset(x, y)
         self.time = 0.0
         self.steps = 0
         self.collisions = 0
+        self.collisions_by = dict.fromkeys(CONTACT_KINDS, 0)
         self._needs_reset = False
         self._has_reset = True
         self.trail = [(x, y)]
@@ -263,10 +277,17 @@ class DriveEnv(gym.Env):
         car.steer_cmd = steer
         car.throttle = throttle
         contacts = self.contacts
-        contacts.new = 0
+        contacts.clear()
         dt = self.dt
-        for _ in range(self.substeps):
-            car.substep(dt)
+        fleet = self.fleet
+        if fleet is None:
+            for _ in range(self.substeps):
+                car.substep(dt)
+        else:  # every traffic car's tyres, then the car's (which steps the space: all move together)
+            for _ in range(self.substeps):
+                fleet.substep(dt)
+                car.substep(dt)
+            fleet.sync()
         self.steps += 1
         self.time = self.steps * self.step_dt
         x, y, ang, speed = car.read_state()
@@ -280,7 +301,12 @@ class DriveEnv(gym.Env):
             out = lat > self._corridor or x < b[0] or y < b[1] or x > b[2] or y > b[3]
         delta = 0.0 if out else progress.advance(self.time)
         hits = contacts.new
+        if hits:
+            for kind, k in contacts.new_by.items():
+                self.collisions_by[kind] += k
         if out:
+            if not hits:
+                self.collisions_by["off_track"] += 1
             hits = max(hits, 1)
             self._place_safely()
             x, y, ang, speed = car.read_state()
@@ -298,7 +324,15 @@ class DriveEnv(gym.Env):
             if len(trail) > 4000:
                 del trail[:2000]
         obs, clearance = self._observe(x, y, ang, speed, 0.0 if hits else None)
+        if fleet is not None:
+            self._decide_traffic(x, y, speed)
         return obs, reward, terminated, truncated, self._info(speed, clearance)
+
+    def _decide_traffic(self, x: float, y: float, speed: float) -> None:
+        """The traffic's controls for the next step, reacting to the car too."""
+        fleet = self.fleet
+        s, d = fleet.locate(0, x, y)
+        fleet.decide(self.step_dt, ((s, d, speed),))
 
     def _place_safely(self) -> None:
         """After a non-finite state or an escape from the track: put the car back on the
@@ -313,7 +347,14 @@ class DriveEnv(gym.Env):
 
     def _observe(self, x: float, y: float, ang: float, speed: float, clearance: float | None):
         cfg = self.config
-        rays = self.sensor.cast_fractions(x, y, ang)
+        sensor = self.sensor
+        details = None
+        if self.fleet is None and not cfg.ray_hit_info:
+            rays = sensor.cast_fractions(x, y, ang)
+        else:  # the walls' readings, lowered where a traffic car is nearer; what each ray hit
+            arr, kinds = sensor.cast_with_kinds(x, y, ang, cfg.ray_hit_info)
+            details = self._ray_cars(x, y, ang, arr, kinds)
+            rays = arr.tolist()
         r = cfg.ray_range
         noise, dropout = self._sensor_noise, self._sensor_dropout
         if noise > 0.0 or dropout > 0.0:
@@ -321,7 +362,10 @@ class DriveEnv(gym.Env):
             if noise > 0.0:
                 arr = np.clip(arr + self.np_random.normal(0.0, noise / r, arr.shape), 0.0, 1.0)
             if dropout > 0.0:
-                arr = np.where(self.np_random.random(arr.shape) < dropout, 1.0, arr)
+                dropped = self.np_random.random(arr.shape) < dropout
+                arr = np.where(dropped, 1.0, arr)
+                if details is not None:
+                    details[:, dropped] = 0.0
             rays = arr.tolist()
         self.last_rays = rays
         car = self.car
@@ -338,9 +382,35 @@ class DriveEnv(gym.Env):
         rays.append(h)
         obs = np.array(rays, dtype=np.float32)
         del rays[-3:]
+        if cfg.ray_hit_info:
+            obs = np.concatenate([obs, details.ravel().astype(np.float32)])
         if clearance is None:
             clearance = self._clearance(x, y, ang)
         return obs, clearance
+
+    def _ray_cars(self, x: float, y: float, ang: float, frac: np.ndarray, kinds: np.ndarray) -> np.ndarray | None:
+        """Lower the rays' readings ``frac`` where a traffic car is nearer than the walls;
+        with ``ray_hit_info``, returns ``(2, num_rays)``: each ray's hit kind / 3 and a car's
+        closing speed / 50 m/s."""
+        fleet = self.fleet
+        sensor = self.sensor
+        if fleet is not None:
+            hit = self._ray_hit
+            hit.fill(-1)
+            fleet.cast_rays(x, y, ang, sensor.dirs, sensor.ray_range, frac, hit)
+        if not self.config.ray_hit_info:
+            return None
+        details = np.zeros((2, sensor.num_rays))
+        details[0] = kinds / 3.0
+        if fleet is not None and (hit >= 0).any():
+            k = np.flatnonzero(hit >= 0)
+            j = hit[k]
+            details[0, k] = HIT_CAR / 3.0
+            vx, vy = self.car.body.velocity
+            wa = sensor.angles[k] + ang
+            closing = (vx - fleet.vx[j]) * np.cos(wa) + (vy - fleet.vy[j]) * np.sin(wa)
+            details[1, k] = np.clip(closing / self.car.p.max_speed, -1.0, 1.0)
+        return details
 
     def _clearance(self, x: float, y: float, ang: float) -> float:
         """Approximate distance from the car's outline to the nearest wall or obstacle, up to
@@ -378,7 +448,19 @@ class DriveEnv(gym.Env):
             "track": self.track.name,
             "friction": self.car.friction,
             "randomization": dict(self.randomization),
+            "collisions_by": dict(self.collisions_by),
+            **self._traffic_info(),
         }
+
+    def _traffic_info(self) -> dict[str, float]:
+        """With traffic: the nearest traffic car's gap to the car (outline to outline, m) and
+        the time to collision at the present closing speed (s; inf when not closing)."""
+        fleet = self.fleet
+        if fleet is None:
+            return {}
+        x, y, ang, vx, vy = self.car.read_pose_velocity()
+        _, gap, closing = fleet.nearest(x, y, ang, vx, vy)
+        return {"car_gap": gap, "car_ttc": gap / closing if closing > 1e-6 else math.inf}
 
     # -- rendering ---------------------------------------------------------------------
     def render(self):

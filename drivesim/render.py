@@ -22,6 +22,8 @@ KERB = (200, 40, 40)
 OBSTACLE = (235, 150, 30)
 CAR = (30, 120, 230)
 CAR_HIT = (230, 30, 30)
+TRAFFIC = (240, 240, 250)
+TRAFFIC_STOPPED = (150, 150, 160)
 TRAIL = (250, 220, 90)
 RAY = (120, 230, 120)
 RAY_NEAR = (250, 80, 60)
@@ -164,6 +166,9 @@ class Renderer:
             for k in range(len(d)):
                 col = RAY_NEAR if d[k] < 0.25 * r else RAY
                 cv2.line(frame, (int(o[0]), int(o[1])), (int(e[k, 0]), int(e[k, 1])), col, 1, cv2.LINE_AA, _SHIFT)
+        fleet = getattr(env, "fleet", None)
+        if fleet is not None and fleet.n:
+            self._draw_traffic(frame, fleet, m)
         # car (drawn at least 6 px long so that it stays visible on large tracks)
         p = env.car.p
         grow = max(1.0, 6.0 / (p.length * scale))
@@ -178,6 +183,19 @@ class Renderer:
         cv2.line(frame, tuple(q[0]), tuple(q[1]), TEXT, lw, cv2.LINE_AA, _SHIFT)
         self._readout(frame, env)
         return frame
+
+    def _draw_traffic(self, frame: np.ndarray, fleet, m: np.ndarray) -> None:
+        """The traffic cars as boxes with a dark nose line; stopped (desired speed 0) ones grey."""
+        boxes = fleet.corners()  # (n, 4, 2)
+        px = _px(boxes.reshape(-1, 2), m).reshape(-1, 4, 2)
+        stopped = fleet.behaviour[:, 0] <= 0.0
+        for k in range(len(px)):
+            cv2.fillPoly(frame, [px[k]], TRAFFIC_STOPPED if stopped[k] else TRAFFIC, cv2.LINE_AA, _SHIFT)
+        nose = (boxes[:, 0] + boxes[:, 3]) / 2  # the front edge's midpoint
+        mid = boxes.mean(axis=1)
+        q0, q1 = _px(nose, m), _px(0.4 * nose + 0.6 * mid, m)
+        for k in range(len(px)):
+            cv2.line(frame, tuple(q0[k]), tuple(q1[k]), (40, 40, 40), 1, cv2.LINE_AA, _SHIFT)
 
     def _readout(self, frame: np.ndarray, env) -> None:
         fs = max(0.35, min(self.w, self.h) / 900)

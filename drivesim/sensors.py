@@ -10,6 +10,9 @@ whose category is in ``mask`` (walls, obstacles, other cars) except the shapes o
 car's own ``group``. The hot path calls Chipmunk through pymunk's cffi binding directly
 (about 2 us a ray instead of 4); if that private binding is missing it falls back to
 ``Space.segment_query_first``.
+
+Traffic cars are not in the query space: :meth:`drivesim.fleet.Fleet.cast_rays` intersects
+the rays with their boxes analytically and lowers the walls' readings where a car is nearer.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from .car import CAT_CAR, CAT_OBSTACLE, CAT_WALL
 from .chipmunk import AVAILABLE as _RAW, ffi as _ffi, lib as _lib  # the private binding, probed once
 
 ALL_CATEGORIES = 0xFFFFFFFF
+#: what a ray hit (:meth:`RaySensor.cast_with_kinds`; the env's ``ray_hit_info`` divides by 3)
+HIT_NOTHING, HIT_WALL, HIT_OBSTACLE, HIT_CAR = 0, 1, 2, 3
 
 
 class RaySensor:
@@ -47,6 +52,7 @@ class RaySensor:
             angles = np.radians(np.linspace(-self.fov / 2, self.fov / 2, self.num_rays))
         self.angles = angles
         self._dirs = [(math.cos(a), math.sin(a)) for a in angles]
+        self.dirs = np.column_stack([np.cos(angles), np.sin(angles)])  # relative to the heading (the traffic's rays)
         self.filter = pymunk.ShapeFilter(group=group, categories=ALL_CATEGORIES, mask=mask)
         self.clear_filter = pymunk.ShapeFilter(group=group, categories=ALL_CATEGORIES, mask=CAT_WALL | CAT_OBSTACLE)
         if _RAW:
@@ -80,6 +86,31 @@ class RaySensor:
                 hit = self.space.segment_query_first(start, (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c)), 0.0, self.filter)
                 out.append(hit.alpha if hit is not None else 1.0)
         return out
+
+    def cast_with_kinds(self, x: float, y: float, heading: float, kinds: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """``(fractions, kinds)``: :meth:`cast_fractions` as an array, and what each ray hit
+        (:data:`HIT_NOTHING`, :data:`HIT_WALL`, :data:`HIT_OBSTACLE`; zeros if not ``kinds``)."""
+        if not kinds:
+            return np.array(self.cast_fractions(x, y, heading)), np.zeros(self.num_rays)
+        c = math.cos(heading)
+        s = math.sin(heading)
+        r = self.ray_range
+        frac = np.ones(self.num_rays)
+        kind = np.zeros(self.num_rays)
+        for k, (dx, dy) in enumerate(self._dirs):
+            end = (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c))
+            if _RAW:  # the query space's shapes are bare Chipmunk shapes: read the hit's filter
+                shape = _lib.cpSpaceSegmentQueryFirst(self.space._space, (x, y), end, 0.0, self._cfilter, self._info)
+                if shape != _ffi.NULL:
+                    frac[k] = self._info.alpha
+                    cats = _lib.cpShapeGetFilter(shape).categories
+                    kind[k] = HIT_OBSTACLE if cats & CAT_OBSTACLE else HIT_WALL
+            else:  # pragma: no cover
+                hit = self.space.segment_query_first((x, y), end, 0.0, self.filter)
+                if hit is not None:
+                    frac[k] = hit.alpha
+                    kind[k] = HIT_OBSTACLE if hit.shape.filter.categories & CAT_OBSTACLE else HIT_WALL
+        return frac, kind
 
     def nearest(self, x: float, y: float, max_distance: float) -> tuple[float, float, float]:
         """``(distance, px, py)``: the nearest wall/obstacle surface point to ``(x, y)`` within

@@ -27,6 +27,12 @@ A track file is TOML::
     angle = 0.0                        # degrees (world frame with x, y; track frame with s)
                                        # a box must stand on the track and leave 2 m beside it
 
+    [[traffic]]                        # optional: traffic cars (see drivesim.traffic), or
+    s = 150.0                          # `traffic = 4` for four cars spread round the track
+    offset = 0.0
+    speed = 10.0
+    behaviour = "calm"                 # a preset; any behaviour parameter may follow
+
 The file is UTF-8 (as TOML requires). The centreline is closed: the last point joins the
 first (repeating the first point at the end is allowed). A file that is not valid raises :class:`TrackError`, whose message names
 the file, the field and the problem, e.g. ``oval.toml: centerline: self-intersecting
@@ -81,7 +87,7 @@ MAX_WIDTH = 100.0
 #: an obstacle must leave this much free width beside it (the car is 1.8 m wide), metres
 MIN_GAP = 2.0
 
-_TOP_LEVEL_KEYS = {"name", "description", "width", "centerline", "smooth", "start", "obstacles"}
+_TOP_LEVEL_KEYS = {"name", "description", "width", "centerline", "smooth", "start", "obstacles", "traffic"}
 _OBSTACLE_KEYS = {"x", "y", "s", "offset", "length", "width", "angle"}
 _START_KEYS = {"x", "y", "heading"}
 
@@ -127,6 +133,7 @@ class Track:
     start: tuple[float, float, float] | None = None  # x, y, heading (radians)
     description: str = ""
     source: str = ""
+    traffic: Any = ()  # the track file's traffic: an int or a tuple of tables (drivesim.traffic)
     # derived (filled by __post_init__)
     seg_len: np.ndarray = field(init=False, repr=False)
     cum_s: np.ndarray = field(init=False, repr=False)
@@ -202,7 +209,7 @@ class Track:
     def with_obstacles(self, obstacles: Iterable[Obstacle]) -> "Track":
         """A copy with extra obstacles added."""
         t = Track(self.name, self.width, self.centerline, self.control_points,
-                  tuple(self.obstacles) + tuple(obstacles), self.start, self.description, self.source)
+                  tuple(self.obstacles) + tuple(obstacles), self.start, self.description, self.source, self.traffic)
         return t
 
     # -- construction -----------------------------------------------------------------
@@ -219,6 +226,7 @@ class Track:
         description: str = "",
         source: str | None = None,
         min_radius: float | None = None,
+        traffic: Any = None,
     ) -> "Track":
         """Build and validate a track from centreline control points (metres).
 
@@ -239,6 +247,16 @@ class Track:
         if start is not None:
             track.start = parse_start(src, start)
         check_start(src, track)
+        if traffic:
+            from .traffic import TrafficError, parse_traffic
+
+            if not isinstance(traffic, (int, list, tuple)) or isinstance(traffic, bool):
+                raise _err(src, "traffic", f"must be a number of cars or a list of tables, got {traffic!r}")
+            try:
+                parse_traffic(traffic, track, src)
+            except TrafficError as err:
+                raise TrackError(str(err)) from None
+            track.traffic = traffic if isinstance(traffic, int) else tuple(traffic)
         return track
 
 
@@ -510,7 +528,8 @@ def _load_file(path: Path) -> Track:
     if not isinstance(smooth, bool):
         raise _err(src, "smooth", f"must be true or false, got {smooth!r}")
     return Track.from_points(data["name"], data["width"], data["centerline"], obstacles=data.get("obstacles", ()),
-                             start=data.get("start"), smooth=smooth, description=desc, source=src)
+                             start=data.get("start"), smooth=smooth, description=desc, source=src,
+                             traffic=data.get("traffic"))
 
 
 # ----------------------------------------------------------------------------------------

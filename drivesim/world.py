@@ -23,13 +23,18 @@ from typing import Any
 import numpy as np
 import pymunk
 
-from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC
+from .car import CAT_OBSTACLE, CAT_WALL, COLL_CAR, COLL_STATIC, COLL_TRAFFIC, CarParams
 from .chipmunk import AVAILABLE as _RAW, ffi as _ffi, lib as _lib
 from .config import EnvConfig, EnvConfigError
 from .polyline import simplify_closed
 from .tracks import Track, TrackError, check_start, load_track, parse_obstacles, parse_start
+from .traffic import TrafficCar, TrafficError, parse_traffic
 
-__all__ = ["World", "QuerySpace", "Contacts", "WALL_RADIUS", "TrackSettingError", "resolve_track"]
+__all__ = ["World", "QuerySpace", "Contacts", "WALL_RADIUS", "TrackSettingError", "resolve_track", "resolve_traffic",
+           "CONTACT_KINDS"]
+
+#: what a collision was with (``info["collisions_by"]``): ``off_track`` is an escape from the corridor
+CONTACT_KINDS = ("wall", "obstacle", "car", "off_track")
 
 #: wall segments are this thick (their inner surface lies exactly on the track edge), metres
 WALL_RADIUS = 0.5
@@ -67,6 +72,23 @@ def resolve_track(config: EnvConfig, track: Track | None = None) -> Track:
     return track
 
 
+def resolve_traffic(config: EnvConfig, track: Track, start_pose: tuple[float, float, float] | None = None,
+                    params: CarParams | None = None) -> list[TrafficCar]:
+    """The traffic cars of an env: ``config.traffic`` if set (``None``: the track file's),
+    placed on ``track``. Raises :class:`drivesim.config.EnvConfigError` with key ``"traffic"``,
+    the message naming the car and its key (``traffic[2].offset: ...``)."""
+    spec = config.traffic if config.traffic is not None else track.traffic
+    if not spec:
+        return []
+    p = params or CarParams()
+    try:
+        return parse_traffic(list(spec) if isinstance(spec, tuple) else spec, track, "traffic (env keyword)"
+                             if config.traffic is not None else track.source or track.name,
+                             car_length=p.length, car_width=p.width, start_pose=start_pose)
+    except TrafficError as err:
+        raise EnvConfigError("traffic", config.traffic, str(err).split(": ", 1)[-1], f"drivesim: {err}") from None
+
+
 @contextlib.contextmanager
 def _naming(config: EnvConfig, key: str):
     """Re-raise a TrackError as a TrackSettingError naming ``key`` (the message unchanged)."""
@@ -81,23 +103,41 @@ class Contacts:
     callbacks: ``touching`` (shapes touched now) and ``new`` (contacts begun since the env last
     cleared it: a collision is the car going from touching nothing to touching something).
 
-    One car today; with several cars, one of these per car, found from the arbiter's car shape.
+    ``new_by`` splits ``new`` by what the first contact was with (``wall``, ``obstacle``,
+    ``car``: a traffic car). One car today; with several cars, one of these per car, found
+    from the arbiter's car shape.
     """
 
-    __slots__ = ("touching", "new")
+    __slots__ = ("touching", "new", "new_by")
 
     def __init__(self) -> None:
         self.touching = 0
         self.new = 0
+        self.new_by = dict.fromkeys(CONTACT_KINDS, 0)
+
+    def clear(self) -> None:
+        """Forget the contacts begun so far (``touching`` stays)."""
+        self.new = 0
+        if any(self.new_by.values()):
+            self.new_by = dict.fromkeys(CONTACT_KINDS, 0)
 
     def begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         if self.touching == 0:
             self.new += 1
+            self.new_by[_kind(arbiter)] += 1
         self.touching += 1
 
     def separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
         if self.touching > 0:
             self.touching -= 1
+
+
+def _kind(arbiter: pymunk.Arbiter) -> str:
+    a, b = arbiter.shapes
+    other = b if a.collision_type == COLL_CAR else a
+    if other.collision_type == COLL_TRAFFIC:
+        return "car"
+    return "obstacle" if other.filter.categories & CAT_OBSTACLE else "wall"
 
 
 class QuerySpace:
@@ -175,6 +215,7 @@ class World:
         self.ray_space = QuerySpace(segments, WALL_RADIUS, polys, 4.0, max(1000, 4 * len(shapes)))
         self.contacts = Contacts()
         space.on_collision(COLL_CAR, COLL_STATIC, begin=self.contacts.begin, separate=self.contacts.separate)
+        space.on_collision(COLL_CAR, COLL_TRAFFIC, begin=self.contacts.begin, separate=self.contacts.separate)
         self.space = space
         self.bounds = track.bounds(margin=10.0)
         self.corridor = track.half_width + 2.0

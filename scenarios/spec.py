@@ -20,6 +20,7 @@ A scenario file (``scenarios/builtin/*.toml`` for the built-in ones)::
     max_steps = 3000
     obstacles = [{s = 60.0, offset = 3.0, length = 1.0, width = 1.0}]
     start = {x = 0.0, y = 0.0, heading = 0.0}
+    traffic = [{s = 120.0, speed = 8.0, behaviour = "calm"}]   # or an int: that many cars spread round
 
     [criteria]                           # every run must meet every criterion
     min_laps = 1                         # laps completed >= 1
@@ -35,6 +36,7 @@ A scenario file (``scenarios/builtin/*.toml`` for the built-in ones)::
     max_lateral_accel = 8.0              # peak sideways acceleration <= 8 m/s^2
     max_jerk = 80.0                      # peak jerk <= 80 m/s^3
     max_wall_margin_time = 2.0           # <= 2 s closer than 0.5 m to a wall or obstacle
+    min_car_gap = 1.0                    # with traffic: the nearest car never came closer than 1 m
 
     [tolerances]                         # overrides the suite's, per metric
     lap_time = {abs = 0.2, rel = 0.02}
@@ -99,6 +101,7 @@ METRICS: dict[str, bool] = {
     "peak_lateral_accel": False,
     "peak_jerk": False,
     "wall_margin_time": False,
+    "min_car_gap": True,
 }
 
 DEFAULT_TOLERANCES: dict[str, dict[str, float]] = {
@@ -115,6 +118,7 @@ DEFAULT_TOLERANCES: dict[str, dict[str, float]] = {
     "peak_lateral_accel": {"abs": 0.3, "rel": 0.1},
     "peak_jerk": {"abs": 2.0, "rel": 0.2},
     "wall_margin_time": {"abs": 0.25, "rel": 0.1},
+    "min_car_gap": {"abs": 0.1, "rel": 0.1},
 }
 
 # criterion -> (metric, comparison, kind)
@@ -132,6 +136,7 @@ CRITERIA: dict[str, tuple[str, str, str]] = {
     "max_lateral_accel": ("peak_lateral_accel", "<=", "positive"),
     "max_jerk": ("peak_jerk", "<=", "positive"),
     "max_wall_margin_time": ("wall_margin_time", "<=", "nonneg"),
+    "min_car_gap": ("min_car_gap", ">=", "number"),
 }
 
 SCENARIO_FIELDS = {"name", "description", "seeds", "xfail", "tags", "stop_after_laps", "max_steps", "sweep",
