@@ -10,7 +10,7 @@ import pytest
 
 import drivesim
 import scenarios
-from drivesim.config import EnvConfig, EnvConfigError, TABLE_BEGIN, TABLE_END, markdown_table, update_docs
+from drivesim.config import EnvConfig, EnvConfigError, Flag, TABLE_BEGIN, TABLE_END, markdown_table, update_docs
 from scenarios import ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -19,7 +19,8 @@ FIELDS = [f.name for f in dataclasses.fields(EnvConfig)]
 
 def wrong_type_values(field: str) -> list:
     """Values of a type the field does not take (booleans are not numbers here)."""
-    return ["yes", {"a": 1}] if field == "terminate_on_collision" else [True, {"a": 1}]
+    flag = isinstance(next(f for f in dataclasses.fields(EnvConfig) if f.name == field).metadata["check"], Flag)
+    return ["yes", {"a": 1}] if flag else [True, {"a": 1}]
 
 
 def toml_value(v) -> str:
