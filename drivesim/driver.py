@@ -18,7 +18,6 @@ import math
 
 import numpy as np
 
-from ._fleet_kernels import idm
 from .car import G
 from .polyline import vertex_curvature
 from .tracks import Track
@@ -202,6 +201,7 @@ class ReferenceDriver:
             vt = min(vt, self._v[j])
         throttle = max(-1.0, min(1.0, 0.6 * (vt - v)))
         if accel is not None:  # following a car: the IDM's acceleration towards vt, as a throttle
+            from ._fleet_kernels import idm  # numba: imported only with traffic
             # wait far enough behind a (nearly) stopped car to steer round it later; edging out
             # round the car being passed: creep closer to it (the gap less the room the car
             # needs to finish moving across)

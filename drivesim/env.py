@@ -36,7 +36,6 @@ from gymnasium import spaces
 
 from .car import Car, CarParams
 from .config import EnvConfig, UnknownSettingError, markdown_table
-from .fleet import Fleet
 from .progress import Progress
 from .randomize import track_key
 from .sensors import HIT_CAR, RaySensor
@@ -186,7 +185,11 @@ class DriveEnv(gym.Env):
                                 nearest_space=self.space)
         self.progress = Progress(self.track)
         cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)
-        self.fleet = Fleet(self.space, self.track, cars, self.car_params, self.car.friction) if cars else None
+        self.fleet = None
+        if cars:
+            from .fleet import Fleet  # numba (its import costs ~1 s): only with traffic
+
+            self.fleet = Fleet(self.space, self.track, cars, self.car_params, self.car.friction)
         self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees
 
     def _place_cars(self) -> tuple[float, float, float]:

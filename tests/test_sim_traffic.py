@@ -282,3 +282,17 @@ def test_reset_with_the_same_seed_repeats_with_traffic():
         runs.append(np.concatenate(trace))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert drivesim.DriveEnv  # the public class is still exported
+
+
+@pytest.mark.parametrize("view", ["track", "chase"])
+def test_traffic_is_drawn_in_both_views(view):
+    from drivesim.render import TRAFFIC, TRAFFIC_STOPPED
+
+    frames = {}
+    for spec in ([], [{"s": 15.0}, {"s": 30.0, "behaviour": "stopped", "offset": 3.0}]):
+        env = _make_env(traffic=spec, render_mode="rgb_array", render_view=view)
+        env.reset(seed=0)
+        frames[len(spec)] = env.render()
+    for colour in (TRAFFIC, TRAFFIC_STOPPED):
+        assert not (frames[0] == colour).all(axis=2).any()
+        assert (frames[2] == colour).all(axis=2).sum() >= 4
