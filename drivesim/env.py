@@ -483,6 +483,16 @@ class DriveEnv(gym.Env):
         self._renderer = None
 
     # -- convenience -------------------------------------------------------------------
+    def actor_states(self) -> np.ndarray:
+        """The traffic cars as rows ``[x, y, heading, vx, vy, length, width]`` (m, rad, m/s),
+        shape ``(N, 7)`` (``(0, 7)`` without traffic): what ``scenarios``' time to collision reads."""
+        fleet = self.fleet
+        if fleet is None:
+            return np.zeros((0, 7))
+        p = fleet.p
+        return np.column_stack([fleet.x, fleet.y, fleet.angle, fleet.vx, fleet.vy, np.full(fleet.n, p.length),
+                                np.full(fleet.n, p.width)])
+
     @property
     def car_state(self) -> dict[str, float]:
         """``x, y, heading`` (rad), ``speed`` (m/s, signed), ``steer`` (rad) of the car."""

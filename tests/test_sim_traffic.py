@@ -296,3 +296,17 @@ def test_traffic_is_drawn_in_both_views(view):
     for colour in (TRAFFIC, TRAFFIC_STOPPED):
         assert not (frames[0] == colour).all(axis=2).any()
         assert (frames[2] == colour).all(axis=2).sum() >= 4
+
+
+def test_actor_states_feed_the_scenarios_time_to_collision():
+    import scenarios
+    from scenarios.runner import run_scenario
+
+    env = _make_env(traffic=[{"s": 40.0, "behaviour": "stopped"}])
+    env.reset(seed=0)
+    rows = env.unwrapped.actor_states()
+    x, y, h = env.unwrapped.track.point_at(40.0)
+    np.testing.assert_allclose(rows, [[x, y, h, 0.0, 0.0, 4.5, 1.8]], atol=1e-6)
+    assert _make_env().unwrapped.actor_states().shape == (0, 7)
+    run = run_scenario(scenarios.get_scenario("traffic-stopped-bend"), 0, "reference")
+    assert run.status == "pass" and 0.0 < run.metrics["min_ttc"] < 5.0  # it closes on the stopped car
