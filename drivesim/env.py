@@ -190,6 +190,7 @@ class DriveEnv(gym.Env):
             from .fleet import Fleet  # numba (its import costs ~1 s): only with traffic
 
             self.fleet = Fleet(self.space, self.track, cars, self.car_params, self.car.friction)
+            self.actor_states = self._actor_states  # moving actors for scenarios' metrics and report
         self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees
 
     def _place_cars(self) -> tuple[float, float, float]:
@@ -483,12 +484,11 @@ class DriveEnv(gym.Env):
         self._renderer = None
 
     # -- convenience -------------------------------------------------------------------
-    def actor_states(self) -> np.ndarray:
+    def _actor_states(self) -> np.ndarray:
         """The traffic cars as rows ``[x, y, heading, vx, vy, length, width]`` (m, rad, m/s),
-        shape ``(N, 7)`` (``(0, 7)`` without traffic): what ``scenarios``' time to collision reads."""
+        shape ``(N, 7)``: what ``scenarios``' time to collision reads, as ``env.actor_states()``
+        (an env has that method only when it has traffic: see :meth:`_add_cars`)."""
         fleet = self.fleet
-        if fleet is None:
-            return np.zeros((0, 7))
         p = fleet.p
         return np.column_stack([fleet.x, fleet.y, fleet.angle, fleet.vx, fleet.vy, np.full(fleet.n, p.length),
                                 np.full(fleet.n, p.width)])

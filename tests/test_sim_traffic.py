@@ -307,6 +307,6 @@ def test_actor_states_feed_the_scenarios_time_to_collision():
     rows = env.unwrapped.actor_states()
     x, y, h = env.unwrapped.track.point_at(40.0)
     np.testing.assert_allclose(rows, [[x, y, h, 0.0, 0.0, 4.5, 1.8]], atol=1e-6)
-    assert _make_env().unwrapped.actor_states().shape == (0, 7)
+    assert not hasattr(_make_env().unwrapped, "actor_states")  # no moving actors without traffic
     run = run_scenario(scenarios.get_scenario("traffic-stopped-bend"), 0, "reference")
     assert run.status == "pass" and 0.0 < run.metrics["min_ttc"] < 5.0  # it closes on the stopped car
