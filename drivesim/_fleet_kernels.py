@@ -11,6 +11,11 @@ Conventions: SI units; ``rows[i]`` is car ``i``'s row in the pymunk batch buffer
 Chipmunk's iteration order); ``state`` rows are ``[angle, x, y, vx, vy, w]``. The per-car and
 per-track data travel packed in a few 2-D arrays (columns below), because every array a
 compiled call takes costs about 0.2 us to pass.
+
+Why this module is long: it holds every kernel of the traffic layer (tyre model, centreline
+projection, IDM and the offset changes, pure pursuit, rays against boxes, the nearest box),
+which share the column constants above and call one another (numba compiles and inlines them
+together); the tyre kernel is a line-for-line port of ``Car.substep``.
 """
 
 from __future__ import annotations

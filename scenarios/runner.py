@@ -226,7 +226,7 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
         steps = 0
         speeds: list[float] = []
         clearances = [c for c in [_num(info.get("clearance"))] if c is not None]
-        car_gaps = [c for c in [_num(info.get("car_gap"))] if c is not None]
+        car_gaps = [info.get("car_gap")]  # with traffic: the nearest car's gap at every step
         crashed_before = bool(info.get("crashed", False))
         crash_count = 0
         limit = scenario.max_steps or SAFETY_MAX_STEPS
@@ -245,9 +245,7 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
             c = _num(info.get("clearance"))
             if c is not None:
                 clearances.append(c)
-            g = _num(info.get("car_gap"))
-            if g is not None:
-                car_gaps.append(g)
+            car_gaps.append(info.get("car_gap"))
             crashed = bool(info.get("crashed", False))
             crash_count += crashed and not crashed_before
             crashed_before = crashed
@@ -271,7 +269,7 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
             "mean_speed": float(np.mean(speeds)) if speeds else None,
             "steps": steps,
             "sim_time": _num(info.get("time")),
-            "min_car_gap": min(car_gaps) if car_gaps else None,
+            "min_car_gap": min((g for g in map(_num, car_gaps) if g is not None), default=None),
             "stop_reason": stop_reason,
             **graded_metrics(env, recorder, info),
         }
