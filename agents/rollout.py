@@ -11,6 +11,7 @@ the algorithms can bootstrap truncated steps from the critic.
 from __future__ import annotations
 
 import functools
+import importlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any, Callable, Protocol
@@ -59,6 +60,10 @@ class Collector(ABC):
     @abstractmethod
     def collect(self, act: ActFn, n_steps: int) -> Rollout: ...
 
+    def describe(self) -> dict[str, Any]:
+        """What the checkpoint records about how the rollouts were collected."""
+        return {"kind": "local", "workers": 1}
+
     def close(self) -> None:  # pragma: no cover - trivial
         pass
 
@@ -72,14 +77,43 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None) -> gym.Env:
     return env
 
 
-class VectorEnvCollector(Collector):
-    """Gymnasium vector env (sync or async) in SAME_STEP autoreset mode: on a done step the
-    returned observation is already the reset one and `info["final_obs"]` the final one."""
+def make_vector_env(env_id: str, env_kwargs: dict[str, Any] | None, num_envs: int, vectorization: str = "sync") -> gym.vector.VectorEnv:
+    """`num_envs` copies of the env as one Gymnasium vector env in SAME_STEP autoreset mode: on
+    a done step the returned observation is already the reset one and `info["final_obs"]` the
+    final one. vectorization: "sync", "async" (a process per env), or "auto": the env's own
+    batched vector env (its registered `vector_entry_point`) where it has a SAME_STEP one with
+    a flat Box observation, else "sync"."""
+    if vectorization == "auto":
+        batched = _batched_vector_env(env_id, env_kwargs, num_envs)
+        if batched is not None:
+            return batched
+    fns = [functools.partial(make_env, env_id, env_kwargs) for _ in range(num_envs)]
+    cls = gym.vector.AsyncVectorEnv if vectorization == "async" else gym.vector.SyncVectorEnv
+    return cls(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 
-    def __init__(self, env_id: str, env_kwargs: dict[str, Any] | None, num_envs: int, seed: int, vectorization: str = "sync"):
-        fns = [functools.partial(make_env, env_id, env_kwargs) for _ in range(num_envs)]
-        cls = gym.vector.AsyncVectorEnv if vectorization == "async" else gym.vector.SyncVectorEnv
-        self.envs = cls(fns, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+
+def _batched_vector_env(env_id: str, env_kwargs: dict[str, Any] | None, num_envs: int) -> gym.vector.VectorEnv | None:
+    module, _, env_id = env_id.rpartition(":")  # "module:ns/Name-v0": gymnasium.make would import module
+    if module:
+        importlib.import_module(module)
+    if getattr(gym.spec(env_id), "vector_entry_point", None) is None:
+        return None
+    envs = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **(env_kwargs or {}))
+    obs_space = envs.single_observation_space
+    if (envs.metadata.get("autoreset_mode") == gym.vector.AutoresetMode.SAME_STEP
+            and isinstance(obs_space, gym.spaces.Box) and len(obs_space.shape) == 1):
+        return envs
+    envs.close()
+    return None
+
+
+class VectorEnvCollector(Collector):
+    """Steps a vector env in SAME_STEP autoreset mode (see `make_vector_env`); `envs` replaces
+    the one it would make (e.g. `agents.distributed`'s, whose sub-envs live in Ray actors)."""
+
+    def __init__(self, env_id: str, env_kwargs: dict[str, Any] | None, num_envs: int, seed: int, vectorization: str = "sync",
+                 envs: gym.vector.VectorEnv | None = None):
+        self.envs = envs if envs is not None else make_vector_env(env_id, env_kwargs, num_envs, vectorization)
         self.num_envs = num_envs
         self.observation_space = self.envs.single_observation_space
         self.action_space = self.envs.single_action_space

@@ -179,19 +179,22 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
           config_file: str | Path | None = None, overrides: dict[str, Any] | None = None,
           env_kwargs: dict[str, Any] | None = None, progress: bool = True, tensorboard: bool = True,
           callback: Callable[[TrainState], bool | None] | None = None, callback_every: int = 10_000,
-          collector: Collector | None = None, resume_from: RunState | None = None) -> TrainResult:
+          collector: Collector | None = None, make_collector: Callable[..., Collector] | None = None,
+          resume_from: RunState | None = None) -> TrainResult:
     """Train `algo` on the Gymnasium env `env_id` for `steps` env steps or `episodes` episodes.
 
     config: a config object or dict (else `config_file`, else the tuned preset for the env,
     else the defaults), then `overrides`. `callback(state)` runs every `callback_every` env
-    steps; returning True stops training. `collector` replaces the vector-env collector.
+    steps; returning True stops training. `collector` replaces the vector-env collector;
+    `make_collector(env_id, env_kwargs, num_envs, seed, vectorization)` makes the one to use
+    (e.g. `agents.distributed.ray_collector_factory`), which train closes at the end.
     `resume_from` continues a run (its seed, counters and agent) for `steps` or `episodes` more;
     `seed` is then ignored."""
     state = dataclasses.replace(resume_from) if resume_from is not None else RunState(seed=seed)
     budget = Budget.for_run(steps, episodes, state)
     cfg = _resolve_train_config(algo, env_id, config, config_file, overrides)
     torch.set_num_threads(usable_threads(cfg.torch_threads))
-    run = _Run(env_id, algo, cfg, dict(env_kwargs or {}), state, out_dir, collector, tensorboard)
+    run = _Run(env_id, algo, cfg, dict(env_kwargs or {}), state, out_dir, collector, tensorboard, make_collector)
     bar = tqdm(total=budget.amount, unit="step" if budget.unit == "steps" else "ep", desc=f"{algo} {env_id}",
                dynamic_ncols=True, leave=True, disable=not progress)
     diverged = False
@@ -208,7 +211,7 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
 
 
 def resume(out_dir: str | Path, *, steps: int | None = None, episodes: int | None = None, progress: bool = True,
-           tensorboard: bool = True, env_id: str | None = None) -> TrainResult:
+           tensorboard: bool = True, env_id: str | None = None, make_collector: Callable[..., Collector] | None = None) -> TrainResult:
     """Continue the run in `out_dir` (its checkpoint.pt, or a checkpoint file) for `steps` or `episodes` more.
     `env_id` replaces the checkpoint's (e.g. the same id without a ``module:`` prefix, so
     that no module named in the file is imported)."""
@@ -217,7 +220,8 @@ def resume(out_dir: str | Path, *, steps: int | None = None, episodes: int | Non
     run_dir = out if out.is_dir() else out.parent
     return train(env_id or ckpt["env_id"], ckpt["algo"], steps=steps, episodes=episodes, out_dir=run_dir,
                  config=make_config(ckpt["algo"], ckpt["config"]), env_kwargs=ckpt["env_kwargs"],
-                 progress=progress, tensorboard=tensorboard, resume_from=RunState.from_checkpoint(ckpt))
+                 progress=progress, tensorboard=tensorboard, make_collector=make_collector,
+                 resume_from=RunState.from_checkpoint(ckpt))
 
 
 def _resolve_train_config(algo: str, env_id: str, config, config_file, overrides) -> CommonConfig:
@@ -232,9 +236,10 @@ def _resolve_train_config(algo: str, env_id: str, config, config_file, overrides
     return cfg
 
 
-def _make_collector(env_id: str, env_kwargs: dict[str, Any], cfg: CommonConfig, seed: int) -> Collector:
+def _make_collector(env_id: str, env_kwargs: dict[str, Any], cfg: CommonConfig, seed: int,
+                    make: Callable[..., Collector] | None = None) -> Collector:
     try:
-        return VectorEnvCollector(env_id, env_kwargs, cfg.num_envs, seed, cfg.vectorization)
+        return (make or VectorEnvCollector)(env_id, env_kwargs, cfg.num_envs, seed, cfg.vectorization)
     except Exception as err:
         if type(err).__module__.startswith("gymnasium") or isinstance(err, (ModuleNotFoundError, ImportError)):
             raise ConfigError(f"cannot make env {env_id!r}: {type(err).__name__}: {err}") from None
@@ -266,13 +271,14 @@ class _Run:
     """One leg of a training run: the seeded collector and agent, the logs and the state."""
 
     def __init__(self, env_id: str, algo: str, cfg: CommonConfig, env_kwargs: dict[str, Any], state: RunState,
-                 out_dir: str | Path | None, collector: Collector | None, tensorboard: bool):
+                 out_dir: str | Path | None, collector: Collector | None, tensorboard: bool,
+                 make_collector: Callable[..., Collector] | None = None):
         self.env_id, self.algo, self.cfg, self.env_kwargs, self.state = env_id, algo, cfg, env_kwargs, state
         self.out = Path(out_dir) if out_dir is not None else None
         resuming = state.agent is not None
         seed_everything(state.run_seed())  # before the collector and the agent draw from torch / numpy
         self.owns_collector = collector is None
-        self.collector = collector or _make_collector(env_id, env_kwargs, cfg, state.run_seed())
+        self.collector = collector or _make_collector(env_id, env_kwargs, cfg, state.run_seed(), make_collector)
         try:
             self.agent = make_agent(algo, cfg, self.collector.observation_space, self.collector.action_space)
             if resuming:
@@ -356,7 +362,7 @@ class _Run:
         return save_checkpoint(path or self.out / "checkpoint.pt", {
             "algo": self.algo, "env_id": self.env_id, "env_kwargs": self.env_kwargs, "config": to_dict(self.cfg),
             "observation_space": space_spec(col.observation_space), "action_space": space_spec(col.action_space),
-            "agent": self.agent.state_dict(), "counters": self.state.counters(),
+            "agent": self.agent.state_dict(), "counters": self.state.counters(), "collector": col.describe(),
         })
 
     def result(self, budget: Budget, checkpoint: Path | None) -> TrainResult:

@@ -17,7 +17,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -56,10 +56,13 @@ def run_one(env_id: str, algo: str, seed: int, episodes: int, run_dir: str, eval
 
 
 def run_validation(out_dir: str | Path, seeds: int = 5, quick: bool = False, workers: int = 2, algos=ALGORITHMS,
-                   env_ids: tuple[str, ...] | None = None, log: Callable[[str], None] = print, report_only: bool = False) -> Path:
+                   env_ids: tuple[str, ...] | None = None, log: Callable[[str], None] = print, report_only: bool = False,
+                   mapper: Callable[[Callable, list[tuple]], Iterable[dict]] | None = None) -> Path:
     """Run (or complete: finished runs with a result.json are reused) the protocol and
     write out_dir/report.md with PNG plots. Returns the report path. With report_only,
-    nothing is trained: the report covers whatever finished runs out_dir holds."""
+    nothing is trained: the report covers whatever finished runs out_dir holds.
+    `mapper(run_one, arg_tuples)`, if given, runs the runs instead of a process pool and
+    yields their records as they finish (e.g. as Ray tasks: `drivesim validate --ray`)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     protocols = [p for p in (QUICK if quick else PAPER) if env_ids is None or p.env_id in env_ids]
@@ -91,18 +94,24 @@ def run_validation(out_dir: str | Path, seeds: int = 5, quick: bool = False, wor
                 jobs.append((cost, (p.env_id, algo, seed, p.episodes, str(run_dir), eval_episodes)))
     jobs.sort(key=lambda j: -j[0])
     if jobs:
-        log(f"validate: {len(jobs)} runs on {workers} worker process(es) ({len(records)} reused)")
+        log(f"validate: {len(jobs)} runs on {workers} {'Ray task(s) at a time' if mapper else 'worker process(es)'} ({len(records)} reused)")
         t0 = time.perf_counter()
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = {pool.submit(run_one, *args): args for _, args in jobs}
-            for i, fut in enumerate(as_completed(futures), 1):
-                rec = fut.result()
-                records.append(rec)
-                log(f"  [{i}/{len(jobs)}] {rec['env_id']} {rec['algo']} seed {rec['seed']}: last-{min(100, len(rec['returns']))} mean "
-                    f"{np.mean(rec['returns'][-100:]):.1f}, final eval {rec['eval_mean']:.1f}  ({time.perf_counter() - t0:.0f} s)")
+        for i, rec in enumerate((mapper or _process_pool(workers))(run_one, [args for _, args in jobs]), 1):
+            records.append(rec)
+            log(f"  [{i}/{len(jobs)}] {rec['env_id']} {rec['algo']} seed {rec['seed']}: last-{min(100, len(rec['returns']))} mean "
+                f"{np.mean(rec['returns'][-100:]):.1f}, final eval {rec['eval_mean']:.1f}  ({time.perf_counter() - t0:.0f} s)")
     report = write_report(out, protocols, records, seeds, quick)
     log(f"validate: report {report}")
     return report
+
+
+def _process_pool(workers: int) -> Callable[[Callable, list[tuple]], Iterator[dict]]:
+    """The default mapper: fn(*args) for each tuple in `workers` spawned processes, as they finish."""
+    def run(fn: Callable, arg_tuples: list[tuple]) -> Iterator[dict]:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            for fut in as_completed([pool.submit(fn, *args) for args in arg_tuples]):
+                yield fut.result()
+    return run
 
 
 # ----- statistics ---------------------------------------------------------------------

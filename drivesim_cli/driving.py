@@ -22,10 +22,11 @@ HELDOUT_FIELDS = ("step", "train_seconds", "wall_seconds", "completion", "mean_l
 class HeldoutEvaluator:
     """A training callback: every call, drive the current deterministic policy on held-out
     tracks, append a row to ``heldout.csv`` (and TensorBoard), and write ``best.pt`` whenever
-    lap completion (then mean return) beats the best so far."""
+    lap completion (then mean return) beats the best so far. ``run_trials(policy, tracks,
+    env_id, env_kwargs)`` replaces the local lap trials (e.g. Ray tasks: ``train --ray``)."""
 
     def __init__(self, out_dir: str | Path, tracks: Sequence[str], env_kwargs: dict[str, Any] | None = None,
-                 tensorboard: bool = True, echo=None, env_id: str = "drivesim/Track-v0"):
+                 tensorboard: bool = True, echo=None, env_id: str = "drivesim/Track-v0", run_trials=None):
         self.out_dir = Path(out_dir)
         self.tracks = list(tracks)
         # the held-out env is the training env's one-track twin: its settings (friction, sensors...), not its track
@@ -34,6 +35,7 @@ class HeldoutEvaluator:
         self.best: tuple[float, float] | None = None
         self.rows: list[dict[str, Any]] = []
         self.echo = echo
+        self.run_trials = run_trials or _local_lap_trials
         self._t0 = time.perf_counter()
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._csv_path = self.out_dir / "heldout.csv"
@@ -46,10 +48,9 @@ class HeldoutEvaluator:
             self._tb = SummaryWriter(str(self.out_dir / "tb"))
 
     def __call__(self, state) -> bool:
-        from drivesim.evaluation import lap_trials, summary
+        from drivesim.evaluation import summary
 
-        policy = state.policy()
-        stats = summary(lap_trials(lambda env: policy, self.tracks, env_id=self.env_id, **self.env_kwargs))
+        stats = summary(self.run_trials(state.policy(), self.tracks, self.env_id, self.env_kwargs))
         key = (stats["completion"], stats["mean_return"])
         improved = self.best is None or key > self.best
         if improved and state.save_checkpoint is not None:
@@ -74,3 +75,9 @@ class HeldoutEvaluator:
     def close(self) -> None:
         if self._tb is not None:
             self._tb.close()
+
+
+def _local_lap_trials(policy, tracks: Sequence[str], env_id: str, env_kwargs: dict[str, Any]):
+    from drivesim.evaluation import lap_trials
+
+    return lap_trials(lambda env: policy, tracks, env_id=env_id, **env_kwargs)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from drivesim_cli import CLIError
 from drivesim_cli.checks import writable_file
+from drivesim_cli.ray_support import add_ray_arguments, session
 
 
 # -- drivesim scenarios ---------------------------------------------------------------
@@ -72,8 +73,9 @@ def add_regress_parser(subparsers) -> None:
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML here")
     p.add_argument("--json", metavar="FILE",
                    help="write the full result as JSON here (default: runs/regress/SUITE.DRIVER.json)")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), metavar="N",
-                   help="parallel processes (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help=f"parallel processes (default: {min(2, os.cpu_count() or 1)}); with --ray, Ray tasks at a time "
+                        "(default: the cluster's CPUs)")
     p.add_argument("--no-hash", action="store_true", help="do not compare trajectory hashes")
     p.add_argument("--report", metavar="DIR",
                    help="write a static HTML report to DIR/index.html (trajectory pictures, plots, clips of the failing runs)")
@@ -83,6 +85,7 @@ def add_regress_parser(subparsers) -> None:
                    help="run every (scenario, seed) K times: nondeterminism (hashes that disagree) fails the run; "
                         "pass rate per scenario, flaky scenarios flagged")
     p.add_argument("-q", "--quiet", action="store_true", help="no per-run progress lines")
+    add_ray_arguments(p)
     p.set_defaults(func=run_regress)
 
 
@@ -124,7 +127,7 @@ def run_regress(args) -> int:
     from scenarios.report import format_table, write_json, write_junit
     from scenarios.runner import run_suite
 
-    if args.workers < 1:
+    if args.workers is not None and args.workers < 1:
         raise CLIError("--workers must be at least 1")
     if args.repeat < 1:
         raise CLIError(f"--repeat must be at least 1, got {args.repeat}")
@@ -186,12 +189,15 @@ def run_regress(args) -> int:
             print(f"[{done}/{total}] {r.key}: {r.status.upper()} ({r.wall_time:.1f} s)", file=sys.stderr, flush=True)
 
     record = bool(args.report)
-    if args.repeat > 1:
-        result = run_repeated(suite, driver=driver, repeat=args.repeat, workers=args.workers, baseline=baseline,
-                              progress=progress, record=record)
-    else:
-        result = run_suite(suite, driver=driver, workers=args.workers, baseline=baseline, progress=progress,
-                           record=record)
+    with session(args.ray) as ray_session:  # with --ray: one Ray task per (scenario, seed)
+        args.workers = ray_session.workers(args.workers) if ray_session else (args.workers or min(2, os.cpu_count() or 1))
+        mapper = ray_session.mapper(args.workers) if ray_session else None
+        if args.repeat > 1:
+            result = run_repeated(suite, driver=driver, repeat=args.repeat, workers=args.workers, baseline=baseline,
+                                  progress=progress, record=record, mapper=mapper)
+        else:
+            result = run_suite(suite, driver=driver, workers=args.workers, baseline=baseline, progress=progress,
+                               record=record, mapper=mapper)
     if baseline is not None:
         result.baseline = str(args.baseline or baseline_path)
     result.notes.extend(notes)

@@ -10,6 +10,9 @@ from pathlib import Path
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir, writable_file
 from drivesim_cli.checks import seed as seed_type
+from drivesim_cli.ray_support import add_ray_arguments, check_workers, session
+
+TRAIN_WORKERS_HELP = "with --ray: the number of Ray env workers (actors), num_envs split between them (default: the cluster's CPUs)"
 
 
 def _resolve_scenario(env_id: str, env_kwargs: dict | None) -> tuple[str, dict | None]:
@@ -68,6 +71,7 @@ def add_train_parser(sub) -> None:
                    help="drivesim envs: every --eval-every steps, drive N held-out generated tracks (never trained on), "
                         "log lap completion to heldout.csv and TensorBoard, and keep the best checkpoint as best.pt")
     p.add_argument("--eval-every", type=int, default=50_000, metavar="STEPS", help="held-out evaluation period (default 50,000)")
+    add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
 
 
@@ -94,22 +98,43 @@ def run_train(args) -> int:
         return 0
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
+    check_workers(args, cap=cfg.num_envs, what="env workers")
     _check_out_dir(Path(args.out), args.overwrite)
     print(f"drivesim train: {args.algo} on {args.env}, seed {args.seed}, config from {source}", file=sys.stderr)
     env_kwargs = scenario_kwargs
     make_env(args.env, env_kwargs).close()  # bad settings are refused here, not in a worker mid-way
-    evaluator = _heldout_evaluator(args, env_kwargs)
-    try:
-        result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, episodes=args.episodes, out_dir=args.out,
-                              config=cfg, env_kwargs=env_kwargs, progress=not args.no_progress,
-                              tensorboard=not args.no_tensorboard, callback=evaluator, callback_every=args.eval_every)
-    except agents.ConfigError as err:
-        raise CLIError(str(err)) from None
-    finally:
-        if evaluator is not None:
-            evaluator.close()
+    with session(args.ray) as ray_session:
+        make_collector = _ray_collector(ray_session, args, cfg.num_envs)
+        evaluator = _heldout_evaluator(args, env_kwargs, ray_session)
+        try:
+            result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, episodes=args.episodes, out_dir=args.out,
+                                  config=cfg, env_kwargs=env_kwargs, progress=not args.no_progress,
+                                  tensorboard=not args.no_tensorboard, callback=evaluator, callback_every=args.eval_every,
+                                  make_collector=make_collector)
+        except agents.ConfigError as err:
+            raise CLIError(str(err)) from None
+        finally:
+            if evaluator is not None:
+                evaluator.close()
     _summary(result)
     return 0
+
+
+def _echo(args):
+    """Print to stderr without breaking the progress bar."""
+    from tqdm import tqdm
+
+    return (lambda msg: tqdm.write(msg, file=sys.stderr)) if not args.no_progress else (lambda msg: print(msg, file=sys.stderr))
+
+
+def _ray_collector(ray_session, args, num_envs: int, default_workers: int | None = None):
+    """With --ray: the make_collector of agents.train (Ray env actors); else None (local)."""
+    if ray_session is None:
+        return None
+    workers = ray_session.workers(args.workers if args.workers is not None else default_workers, cap=num_envs)
+    print(f"drivesim {args.command}: collecting with {workers} Ray env worker(s) ({num_envs} envs) on {args.ray} "
+          f"({ray_session.cpus} CPUs)", file=sys.stderr)
+    return ray_session.collector(workers, _echo(args))
 
 
 # what a training run writes in its directory (--overwrite removes the old run's copies)
@@ -142,7 +167,7 @@ def _check_out_dir(out: Path, overwrite: bool) -> None:
     print(f"drivesim train: --overwrite: removed the previous run in {out}", file=sys.stderr)
 
 
-def _heldout_evaluator(args, env_kwargs: dict):
+def _heldout_evaluator(args, env_kwargs: dict, ray_session=None):
     """The held-out lap evaluation callback for drivesim envs (None when not asked for)."""
     if args.heldout < 0 or args.eval_every <= 0:
         raise CLIError("--heldout must be >= 0 and --eval-every > 0")
@@ -155,11 +180,9 @@ def _heldout_evaluator(args, env_kwargs: dict):
     if not is_drivesim_env(args.env):
         raise CLIError(f"--heldout applies to drivesim envs only, not {args.env!r}")
     from drivesim.evaluation import heldout_tracks
-    from tqdm import tqdm
 
-    echo = (lambda msg: tqdm.write(msg, file=sys.stderr)) if not args.no_progress else (lambda msg: print(msg, file=sys.stderr))
-    return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard, echo=echo,
-                            env_id=args.env)
+    return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard, echo=_echo(args),
+                            env_id=args.env, run_trials=ray_session.lap_trials if ray_session is not None else None)
 
 
 def _summary(result) -> None:
@@ -177,6 +200,7 @@ def add_resume_parser(sub) -> None:
     _budget(p)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
+    add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP + "; default: the checkpoint's worker count")
     p.set_defaults(func=run_resume)
 
 
@@ -189,11 +213,24 @@ def run_resume(args) -> int:
         raise CLIError(f"no checkpoint.pt in {args.out!r}")
     writable_dir(args.out, "--out")
     try:
-        env_id = checkpoint_env_id(agents.load_checkpoint(checkpoint)["env_id"], checkpoint)
-        result = agents.resume(args.out, steps=args.steps, episodes=args.episodes, progress=not args.no_progress,
-                               tensorboard=not args.no_tensorboard, env_id=env_id)
-    except (agents.CheckpointError, agents.ConfigError) as err:
+        ckpt = agents.load_checkpoint(checkpoint)
+        env_id = checkpoint_env_id(ckpt["env_id"], checkpoint)
+    except agents.CheckpointError as err:
         raise CLIError(str(err)) from None
+    num_envs = int(ckpt["config"].get("num_envs", 1))
+    check_workers(args, cap=num_envs, what="env workers")
+    recorded = ckpt.get("collector") or {"kind": "local", "workers": 1}
+    ray_workers = recorded["workers"] if recorded.get("kind") == "ray" else None
+    if ray_workers and args.ray is None:
+        print(f"drivesim resume: this run collected with {ray_workers} Ray env workers; resuming locally "
+              f"(give --ray ADDRESS to go on with Ray workers)", file=sys.stderr)
+    with session(args.ray) as ray_session:
+        make_collector = _ray_collector(ray_session, args, num_envs, default_workers=ray_workers)
+        try:
+            result = agents.resume(args.out, steps=args.steps, episodes=args.episodes, progress=not args.no_progress,
+                                   tensorboard=not args.no_tensorboard, env_id=env_id, make_collector=make_collector)
+        except (agents.CheckpointError, agents.ConfigError) as err:
+            raise CLIError(str(err)) from None
     _summary(result)
     return 0
 
@@ -207,17 +244,23 @@ def add_eval_parser(sub) -> None:
     p.add_argument("--env-kwargs", help="JSON object of keyword arguments for gymnasium.make (default: the checkpoint's)")
     p.add_argument("--seed", type=seed_type, default=1_000_000, help="episode i is reset with seed + i (>= 0)")
     p.add_argument("--json", help="also write the returns and their statistics to this JSON file")
+    add_ray_arguments(p, workers_help="with --ray: episodes run as Ray tasks, at most N at a time (default: the cluster's CPUs)")
     p.set_defaults(func=run_eval)
 
 
 def run_eval(args) -> int:
-    import numpy as np
-
-    import agents
-
     register_envs()
     if args.episodes <= 0:
         raise CLIError("--episodes must be positive")
+    check_workers(args)
+    with session(args.ray) as ray_session:  # with --ray: the episodes as Ray tasks
+        return _run_eval(args, ray_session)
+
+
+def _run_eval(args, ray_session) -> int:
+    import numpy as np
+
+    import agents
     from drivesim_cli.checkpoints import resolve_checkpoint
 
     if args.json:
@@ -236,13 +279,16 @@ def run_eval(args) -> int:
     from drivesim import is_drivesim_env
 
     if is_drivesim_env(env_id):
-        env_id, env_kwargs, episodes = _drive_episodes(policy, env_id, env_kwargs, args)
+        env_id, env_kwargs, episodes = _drive_episodes(policy, env_id, env_kwargs, args, ray_session)
         returns = np.array([ep.episode_return for ep in episodes])
     elif args.track:
         raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
     else:
         try:
-            returns = agents.evaluate(policy, episodes=args.episodes, seed=args.seed, env_id=env_id, env_kwargs=env_kwargs)
+            if ray_session is not None:
+                returns = ray_session.evaluate(policy, args.episodes, args.seed, env_id, env_kwargs)
+            else:
+                returns = agents.evaluate(policy, episodes=args.episodes, seed=args.seed, env_id=env_id, env_kwargs=env_kwargs)
         except (agents.CheckpointError, agents.ConfigError) as err:
             raise CLIError(str(err)) from None
     print(f"{env_id}: {args.episodes} deterministic episodes, mean return {returns.mean():.2f} +/- {returns.std():.2f} (std)"
@@ -266,7 +312,7 @@ def run_eval(args) -> int:
     return 0
 
 
-def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args):
+def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args, ray_session=None):
     """Deterministic drivesim episodes, one at a time, with laps, lap times and collisions."""
     from drivesim import fixed_track_env
     from drivesim.evaluation import drive
@@ -277,7 +323,11 @@ def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args):
     env = make_env(env_id, kwargs)
     try:
         _check_compatible(policy, env, env_id)
-        episodes = [drive(env, policy, seed=args.seed + i)[0] for i in range(args.episodes)]
+        seeds = [args.seed + i for i in range(args.episodes)]
+        if ray_session is not None:
+            episodes = ray_session.drive(policy, env_id, kwargs, seeds)
+        else:
+            episodes = [drive(env, policy, seed=s)[0] for s in seeds]
     finally:
         env.close()
     return env_id, kwargs, episodes

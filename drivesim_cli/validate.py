@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 from drivesim_cli import CLIError
+from drivesim_cli.ray_support import add_ray_arguments, session
 
 
 def add_validate_parser(sub) -> None:
@@ -18,10 +19,12 @@ def add_validate_parser(sub) -> None:
     p.add_argument("--out", required=True, help="output directory (report.md, *.png, runs/)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per algorithm (default 5, or 2 with --quick)")
     p.add_argument("--quick", action="store_true", help="a minutes-long smoke version (short budgets, 10-episode evaluation)")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="parallel processes (default: min(2, cores))")
+    p.add_argument("--workers", type=int, default=None,
+                   help="parallel processes (default: min(2, cores)); with --ray, Ray tasks at a time (default: the cluster's CPUs)")
     p.add_argument("--algos", default=",".join(ALGORITHMS), help="comma-separated subset of the algorithms")
     p.add_argument("--envs", default="CartPole-v1,MountainCarContinuous-v0", help="comma-separated subset of the two envs")
     p.add_argument("--report-only", action="store_true", help="train nothing: write the report from the finished runs in DIR")
+    add_ray_arguments(p)
     p.set_defaults(func=run_validate)
 
 
@@ -31,7 +34,7 @@ def run_validate(args) -> int:
 
     if args.seeds is None:
         args.seeds = 2 if args.quick else 5
-    if args.seeds <= 0 or args.workers <= 0:
+    if args.seeds <= 0 or (args.workers is not None and args.workers <= 0):
         raise CLIError("--seeds and --workers must be positive")
     algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())
     bad = [a for a in algos if a not in ALGORITHMS]
@@ -42,6 +45,8 @@ def run_validate(args) -> int:
     bad = [e for e in envs if e not in known]
     if bad:
         raise CLIError(f"unknown env {bad[0]!r} for validate; the protocol covers {', '.join(sorted(known))}")
-    run_validation(args.out, seeds=args.seeds, quick=args.quick, workers=args.workers, algos=algos, env_ids=envs,
-                   report_only=args.report_only)
+    with session(None if args.report_only else args.ray) as ray_session:  # with --ray: one Ray task per run
+        workers = ray_session.workers(args.workers) if ray_session else (args.workers or min(2, os.cpu_count() or 1))
+        run_validation(args.out, seeds=args.seeds, quick=args.quick, workers=workers, algos=algos, env_ids=envs,
+                       report_only=args.report_only, mapper=ray_session.mapper(workers) if ray_session else None)
     return 0

@@ -16,7 +16,7 @@ import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -379,18 +379,27 @@ def run_suite(
     progress: Callable[[RunResult, int, int], None] | None = None,
     env_overrides: dict | None = None,
     record: bool = False,
+    mapper: Callable[[Callable, list[tuple]], Iterable[RunResult]] | None = None,
 ) -> SuiteResult:
     """Run every scenario of ``suite`` on its seeds; ``workers > 1`` runs them in that many
     processes (the driver spec must then be picklable). ``baseline`` is a loaded baseline
     (see :mod:`scenarios.baseline`) to compare with, or None. ``record`` keeps every run's
-    per-step trajectory (``RunResult.trajectory``, for :mod:`scenarios.html_report`)."""
+    per-step trajectory (``RunResult.trajectory``, for :mod:`scenarios.html_report`).
+    ``mapper(fn, arg_tuples)``, if given, runs the runs instead and yields their results as
+    they finish (e.g. one Ray task per run: ``drivesim regress --ray``); ``workers`` is then
+    only reported."""
     check_driver(driver)
     t0 = time.perf_counter()
     tasks = [(sc, seed, driver, env_overrides, record) for sc in suite.scenarios for seed in sc.seeds]
     order = {(sc.name, seed): i for i, (sc, seed, *_) in enumerate(tasks)}
     results: list[RunResult] = []
     workers = max(1, min(int(workers), len(tasks)))
-    if workers == 1:
+    if mapper is not None:
+        for r in mapper(_run_task, [(task,) for task in sorted(tasks, key=_cost, reverse=True)]):
+            results.append(r)
+            if progress:
+                progress(r, len(results), len(tasks))
+    elif workers == 1:
         for task in tasks:
             r = _run_task(task)
             results.append(r)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # One-time set-up on a fresh machine: a venv in .venv with the CPU build of torch
 # installed first (a bare `torch` requirement would pull a multi-GB CUDA build), then
-# the project in editable mode with its test and benchmark extras.
+# the project in editable mode with its test, benchmark and Ray extras.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 PY=${PYTHON:-python3}
@@ -10,4 +10,4 @@ if [[ ! -x .venv/bin/python ]]; then
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 .venv/bin/python -m pip install --quiet "torch==2.13.0"
-.venv/bin/python -m pip install --quiet -e ".[test,bench,multi]"
+.venv/bin/python -m pip install --quiet -e ".[test,bench,multi,ray]"
