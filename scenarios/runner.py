@@ -384,24 +384,17 @@ def run_suite(
     """Run every scenario of ``suite`` on its seeds; ``workers > 1`` runs them in that many
     processes (the driver spec must then be picklable). ``baseline`` is a loaded baseline
     (see :mod:`scenarios.baseline`) to compare with, or None. ``record`` keeps every run's
-    per-step trajectory (``RunResult.trajectory``, for :mod:`scenarios.html_report`).
-    ``mapper(fn, arg_tuples)``, if given, runs the runs instead and yields their results as
-    they finish (e.g. one Ray task per run: ``drivesim regress --ray``); ``workers`` is then
-    only reported."""
+    per-step trajectory (``RunResult.trajectory``, for :mod:`scenarios.html_report`). ``mapper(fn,
+    arg_tuples)`` runs the runs instead, yielding results as they finish (``regress --ray``)."""
     check_driver(driver)
     t0 = time.perf_counter()
     tasks = [(sc, seed, driver, env_overrides, record) for sc in suite.scenarios for seed in sc.seeds]
     order = {(sc.name, seed): i for i, (sc, seed, *_) in enumerate(tasks)}
     results: list[RunResult] = []
     workers = max(1, min(int(workers), len(tasks)))
-    if mapper is not None:
-        for r in mapper(_run_task, [(task,) for task in sorted(tasks, key=_cost, reverse=True)]):
-            results.append(r)
-            if progress:
-                progress(r, len(results), len(tasks))
-    elif workers == 1:
-        for task in tasks:
-            r = _run_task(task)
+    if workers == 1 or mapper is not None:
+        runs = mapper(_run_task, [(t,) for t in sorted(tasks, key=_cost, reverse=True)]) if mapper else map(_run_task, tasks)
+        for r in runs:
             results.append(r)
             if progress:
                 progress(r, len(results), len(tasks))
