@@ -378,14 +378,12 @@ def run_suite(
     baseline: dict | None = None,
     progress: Callable[[RunResult, int, int], None] | None = None,
     env_overrides: dict | None = None,
-    record: bool = False,
-    mapper: Callable[[Callable, list[tuple]], Iterable[RunResult]] | None = None,
+    record: bool = False, mapper: Callable[[Callable, list[tuple]], Iterable[RunResult]] | None = None,
 ) -> SuiteResult:
-    """Run every scenario of ``suite`` on its seeds; ``workers > 1`` runs them in that many
-    processes (the driver spec must then be picklable). ``baseline`` is a loaded baseline
-    (see :mod:`scenarios.baseline`) to compare with, or None. ``record`` keeps every run's
-    per-step trajectory (``RunResult.trajectory``, for :mod:`scenarios.html_report`). ``mapper(fn,
-    arg_tuples)`` runs the runs instead, yielding results as they finish (``regress --ray``)."""
+    """Run every scenario of ``suite`` on its seeds; ``workers > 1`` runs them in that many processes (the driver
+    spec must then be picklable), ``mapper(fn, arg_tuples)`` instead (results as they finish: ``regress --ray``).
+    ``baseline`` is a loaded baseline (see :mod:`scenarios.baseline`) to compare with, or None. ``record`` keeps
+    every run's per-step trajectory (``RunResult.trajectory``, for :mod:`scenarios.html_report`)."""
     check_driver(driver)
     t0 = time.perf_counter()
     tasks = [(sc, seed, driver, env_overrides, record) for sc in suite.scenarios for seed in sc.seeds]
