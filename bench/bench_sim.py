@@ -28,9 +28,11 @@ import warnings
 import numpy as np
 
 
-def bench_drivesim(steps: int, seed: int = 0, warmup: int = 0, **env_kwargs) -> tuple[float, float]:
+def bench_drivesim(steps: int, seed: int = 0, warmup: int = 0, stats: dict | None = None,
+                   **env_kwargs) -> tuple[float, float]:
     """``(env steps, simulated seconds)`` per wall second on the oval (``env_kwargs`` added),
-    after ``warmup`` unmeasured steps."""
+    resets included, after ``warmup`` unmeasured steps; ``stats`` (if given) gets ``resets``
+    and ``reset_wall`` (seconds of the measured wall time spent in ``reset``)."""
     import gymnasium as gym
 
     import drivesim  # noqa: F401
@@ -46,14 +48,21 @@ def bench_drivesim(steps: int, seed: int = 0, warmup: int = 0, **env_kwargs) -> 
         if term or trunc:
             env.reset()
     env.reset(seed=seed)
-    t = time.perf_counter()
+    resets, reset_wall = 0, 0.0
+    clock = time.perf_counter
+    t = clock()
     for i in range(steps):
         _, _, term, trunc, _ = env.step(acts[i & 1023])
         if term or trunc:
+            t0 = clock()
             env.reset()
-    wall = time.perf_counter() - t
+            reset_wall += clock() - t0
+            resets += 1
+    wall = clock() - t
     step_s = 1.0 / env.unwrapped.config.policy_hz
     env.close()
+    if stats is not None:
+        stats.update(resets=resets, reset_wall=reset_wall)
     return steps / wall, steps * step_s / wall
 
 

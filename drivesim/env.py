@@ -439,7 +439,7 @@ class DriveEnv(gym.Env):
 
     def _info(self, speed: float, clearance: float) -> dict[str, Any]:
         progress = self.progress
-        return {
+        info = {
             "laps": progress.laps,
             "lap_progress": progress.lap_progress(),
             "lap_time": round(self.time - progress.lap_start, 6),
@@ -453,15 +453,15 @@ class DriveEnv(gym.Env):
             "friction": self.car.friction,
             "randomization": dict(self.randomization),
             "collisions_by": dict(self.collisions_by),
-            **self._traffic_info(),
         }
+        if self.fleet is not None:
+            info.update(self._traffic_info())
+        return info
 
     def _traffic_info(self) -> dict[str, float]:
-        """With traffic: the nearest traffic car's gap to the car (outline to outline, m) and
+        """The nearest traffic car's gap to the car (outline to outline, m) and
         the time to collision at the present closing speed (s; inf when not closing)."""
         fleet = self.fleet
-        if fleet is None:
-            return {}
         x, y, ang, vx, vy = self.car.read_pose_velocity()
         _, gap, closing = fleet.nearest(x, y, ang, vx, vy)
         return {"car_gap": gap, "car_ttc": gap / closing if closing > 1e-6 else math.inf}

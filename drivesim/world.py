@@ -116,9 +116,10 @@ class Contacts:
         self.new_by = dict.fromkeys(CONTACT_KINDS, 0)
 
     def clear(self) -> None:
-        """Forget the contacts begun so far (``touching`` stays)."""
-        self.new = 0
-        if any(self.new_by.values()):
+        """Forget the contacts begun so far (``touching`` stays): ``new_by`` is only touched when
+        ``new`` says a contact began (the step of an env without contacts costs what it did)."""
+        if self.new:
+            self.new = 0
             self.new_by = dict.fromkeys(CONTACT_KINDS, 0)
 
     def begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: Any) -> None:
