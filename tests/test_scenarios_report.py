@@ -160,6 +160,14 @@ def test_pass_rate_and_flaky_scenarios():
     assert s["scenarios"]["grip"] == {"runs": 4, "passed": 2, "pass_rate": 0.5, "flaky": True}
     assert not s["scenarios"]["oval"]["flaky"] and not s["scenarios"]["ice"]["flaky"]
     assert s["flaky"] == ["grip"] and s["nondeterministic"] == []
+    from types import SimpleNamespace
+
+    from scenarios.html_report import render_html
+
+    result = SuiteResult(suite="s", driver="d", runs=[rs[0] for rs in runs.values()])
+    page = render_html(result, SimpleNamespace(scenarios=()), {}, None, {"build_seconds": 0.0, "created": "now", "repeat": s})
+    assert "<h2>Repeats (2 per run)</h2>" in page
+    assert '<td>grip</td><td class="num">2/4</td><td class="num">50%</td><td class="warn">flaky</td>' in page
 
 
 def test_sweep_grid_from_run_names():
