@@ -13,8 +13,8 @@ Envs are chosen by Gymnasium id only; this package never imports drivesim or sce
 from .checkpoint import CheckpointError, check_compatible, load_checkpoint
 from .config import ALGORITHMS, ConfigError, make_config, resolve_config
 from .evaluate import DeterministicPolicy, evaluate, load_policy
-from .train import Budget, DivergenceError, RunState, TrainResult, TrainState, resume, train
+from .train import Budget, DivergenceError, RunState, TrainResult, TrainState, resume, resumed_config, train
 
 __all__ = ["ALGORITHMS", "Budget", "CheckpointError", "ConfigError", "DeterministicPolicy", "DivergenceError", "RunState",
            "TrainResult", "TrainState", "check_compatible", "evaluate", "load_checkpoint", "load_policy", "make_config",
-           "resolve_config", "resume", "train"]
+           "resolve_config", "resume", "resumed_config", "train"]

@@ -83,17 +83,20 @@ def check_compatible(trained, env, env_id: str) -> None:
                                   f" (the checkpoint was trained on {trained.env_id!r})")
 
 
-def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
-    """Write atomically: a temporary file beside `path`, fsync, os.replace (a crash leaves the
-    old checkpoint or the new one). The file gets 0666 minus the umask, like any plain open()."""
+def atomic_write_bytes(path: str | Path, data: bytes | None = None, write=None) -> Path:
+    """Write `data` (or call `write(fh)`) to a temporary file beside `path`, fsync and
+    os.replace it: a crash leaves the old file or the new one, never a part. The file gets
+    0666 minus the umask, like any plain open() (mkstemp's 0600 would hide shared files)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {"format": FORMAT, "version": VERSION, **payload}
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}.tmp")
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         with os.fdopen(fd, "wb") as fh:
-            torch.save(payload, fh)
+            if write is not None:
+                write(fh)
+            else:
+                fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -102,6 +105,12 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Written atomically (see `atomic_write_bytes`)."""
+    payload = {"format": FORMAT, "version": VERSION, **payload}
+    return atomic_write_bytes(path, write=lambda fh: torch.save(payload, fh))
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:

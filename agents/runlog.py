@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from .checkpoint import atomic_write_bytes
 from .config import CommonConfig, to_dict
 
 METRIC_KEYS = ("step", "episodes", "time", "sps", "policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
@@ -82,4 +83,4 @@ def _toml_value(v: Any) -> str:
 def write_config_toml(path: Path, algo: str, env_id: str, env_kwargs: dict, seed: int, cfg: CommonConfig) -> None:
     lines = [f"# drivesim train --algo {algo} --env {env_id} --seed {seed}", f"# env_kwargs = {env_kwargs!r}", "# usable as --config"]
     lines += [f"{k} = {_toml_value(v)}" for k, v in to_dict(cfg).items()]
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())  # a crash leaves the old one or the new one

@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from .algorithms import make_agent
 from .checkpoint import CheckpointError, check_compatible, load_checkpoint, non_finite, save_checkpoint, space_from_spec, space_spec
-from .config import CommonConfig, ConfigError, config_class, make_config, resolve_config, to_dict
+from .config import CommonConfig, ConfigError, config_class, load_toml, make_config, resolve_config, to_dict
 from .evaluate import DeterministicPolicy
 from .rollout import Collector, FinishedEpisode, VectorEnvCollector
 from .runlog import RunLog, write_config_toml
@@ -211,17 +211,20 @@ def train(env_id: str, algo: str, *, seed: int = 0, steps: int | None = None, ep
 
 
 def resume(out_dir: str | Path, *, steps: int | None = None, episodes: int | None = None, progress: bool = True,
-           tensorboard: bool = True, env_id: str | None = None, make_collector: Callable[..., Collector] | None = None) -> TrainResult:
-    """Continue the run in `out_dir` (its checkpoint.pt, or a checkpoint file) for `steps` or `episodes` more.
-    `env_id` replaces the checkpoint's (e.g. the same id without a ``module:`` prefix, so
-    that no module named in the file is imported)."""
+           tensorboard: bool = True, env_id: str | None = None, make_collector: Callable[..., Collector] | None = None,
+           config: CommonConfig | None = None, callback: Callable[[TrainState], bool | None] | None = None,
+           callback_every: int = 10_000) -> TrainResult:
+    """Continue the run in `out_dir` (its checkpoint.pt, or a checkpoint file) for `steps` or
+    `episodes` more, with the allowed edits of its config.toml (see `resumed_config`;
+    `config` replaces them). `env_id` replaces the checkpoint's (e.g. the same id without a
+    ``module:`` prefix, so that no module named in the file is imported)."""
     out = Path(out_dir)
     ckpt = load_checkpoint(out)
     run_dir = out if out.is_dir() else out.parent
-    return train(env_id or ckpt["env_id"], ckpt["algo"], steps=steps, episodes=episodes, out_dir=run_dir,
-                 config=make_config(ckpt["algo"], ckpt["config"]), env_kwargs=ckpt["env_kwargs"],
-                 progress=progress, tensorboard=tensorboard, make_collector=make_collector,
-                 resume_from=RunState.from_checkpoint(ckpt))
+    cfg = config if config is not None else resumed_config(ckpt, run_dir / "config.toml")[0]
+    return train(env_id or ckpt["env_id"], ckpt["algo"], steps=steps, episodes=episodes, out_dir=run_dir, config=cfg,
+                 env_kwargs=ckpt["env_kwargs"], progress=progress, tensorboard=tensorboard, make_collector=make_collector,
+                 callback=callback, callback_every=callback_every, resume_from=RunState.from_checkpoint(ckpt))
 
 
 def _resolve_train_config(algo: str, env_id: str, config, config_file, overrides) -> CommonConfig:
@@ -381,4 +384,38 @@ class _Run:
         self.close_collector()
 
 
-__all__ = ["train", "resume", "Budget", "RunState", "TrainResult", "TrainState", "CheckpointError", "DivergenceError"]
+# Config keys a resumed run may change by editing its config.toml: what the algorithms read
+# afresh at every update. The rest shape the networks, the optimiser state or the envs (or
+# are the algorithm itself), so changing them means a new run.
+RESUMABLE_KEYS = ("lr", "lr_actor", "lr_critic", "lr_schedule", "clip_eps", "clip_schedule", "ent_coef", "vf_coef",
+                  "target_kl", "n_epochs", "batch_size", "n_steps", "max_grad_norm", "gae_lambda", "gamma",
+                  "sde_sample_freq", "norm_adv", "clip_vloss", "torch_threads", "log_interval", "vectorization")
+
+
+def resumed_config(ckpt: dict[str, Any], config_toml: str | Path) -> tuple[CommonConfig, dict[str, tuple[Any, Any]]]:
+    """The config a resumed run goes on with: the checkpoint's, with the changes made to the
+    run's ``config.toml`` since (validated as any config; only RESUMABLE_KEYS may change).
+    Returns it and the changes applied (key -> (old, new)); raises ConfigError naming the file
+    and what differs otherwise."""
+    algo = ckpt["algo"]
+    saved = make_config(algo, ckpt["config"])
+    path = Path(config_toml)
+    if not path.exists():
+        return saved, {}
+    try:
+        cfg = make_config(algo, load_toml(path), base=saved)
+    except ConfigError as err:
+        raise ConfigError(f"{path} (edited since the checkpoint): {err}") from None
+    before, after = to_dict(saved), to_dict(cfg)
+    changes = {k: (before[k], after[k]) for k in after if after[k] != before[k]}
+    refused = [k for k in changes if k not in RESUMABLE_KEYS]
+    if refused:
+        what = "; ".join(f"{k} = {changes[k][1]!r} (the run was trained with {changes[k][0]!r})" for k in refused)
+        raise ConfigError(f"{path} differs from the checkpoint where a resumed run cannot change: {what}. Restore "
+                          f"{'it' if len(refused) == 1 else 'them'} or train a new run; a resumed run may change "
+                          f"{', '.join(k for k in RESUMABLE_KEYS if k in after)}")
+    return cfg, changes
+
+
+__all__ = ["train", "resume", "resumed_config", "Budget", "RunState", "TrainResult", "TrainState", "CheckpointError",
+           "DivergenceError"]

@@ -17,13 +17,14 @@ from __future__ import annotations
 from . import tracks, video
 from .driver import ReferenceDriver
 from .config import EnvConfig, EnvConfigError
-from .env import DriveEnv, RandomTrackEnv
+from .env import ActionError, DriveEnv, RandomTrackEnv
 from .registration import check_env_kwargs, fixed_track_env, is_drivesim_env, register_envs
 from .tracks import Track, TrackError, generate_track, list_tracks, load_track
 
 __all__ = [
     "DriveEnv",
     "RandomTrackEnv",
+    "ActionError",
     "EnvConfig",
     "EnvConfigError",
     "ReferenceDriver",

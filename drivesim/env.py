@@ -506,18 +506,30 @@ if DriveEnv.__doc__:  # the keyword table has one owner: EnvConfig's fields
         "    " + line for line in markdown_table().splitlines()) + "\n")
 
 
+class ActionError(ValueError):
+    """An action that is not two finite real numbers ``[steering, throttle]``."""
+
+    def __init__(self, action: Any, problem: str):
+        self.action = action
+        super().__init__(f"drivesim: action must be {problem}, got {action!r}")
+
+
 def _check_action(action) -> tuple[float, float]:
-    """``(steering, throttle)`` clipped to [-1, 1]; a malformed or non-finite action raises ValueError."""
+    """``(steering, throttle)`` clipped to [-1, 1]; a malformed (a dict, strings, complex
+    numbers, another length) or non-finite action raises ActionError (a ValueError)."""
     try:
-        steer = float(action[0])
-        throttle = float(action[1])
-        n = len(action)
-    except (TypeError, IndexError, ValueError):
-        raise ValueError(f"drivesim: action must be [steering, throttle], got {action!r}") from None
-    if n != 2:
-        raise ValueError(f"drivesim: action must have 2 elements [steering, throttle], got {n}: {action!r}")
+        a = action if isinstance(action, np.ndarray) else np.asarray(action)
+    except (TypeError, ValueError):  # ragged nesting
+        raise ActionError(action, "an array of 2 real numbers [steering, throttle]") from None
+    if a.dtype.kind not in "biuf":
+        kind = {"c": "complex numbers", "U": "strings", "S": "bytes", "O": "objects"}.get(a.dtype.kind, a.dtype.name)
+        raise ActionError(action, f"an array of 2 real numbers [steering, throttle], not {kind}")
+    if a.size != 2:
+        raise ActionError(action, f"2 elements [steering, throttle], not {a.size}")
+    steer = float(a.flat[0])
+    throttle = float(a.flat[1])
     if not (math.isfinite(steer) and math.isfinite(throttle)):
-        raise ValueError(f"drivesim: action must be finite, got {action!r}")
+        raise ActionError(action, "finite")
     steer = -1.0 if steer < -1.0 else (1.0 if steer > 1.0 else steer)
     throttle = -1.0 if throttle < -1.0 else (1.0 if throttle > 1.0 else throttle)
     return steer, throttle

@@ -26,7 +26,10 @@ class HeldoutEvaluator:
     env_id, env_kwargs)`` replaces the local lap trials (e.g. Ray tasks: ``train --ray``)."""
 
     def __init__(self, out_dir: str | Path, tracks: Sequence[str], env_kwargs: dict[str, Any] | None = None,
-                 tensorboard: bool = True, echo=None, env_id: str = "drivesim/Track-v0", run_trials=None):
+                 tensorboard: bool = True, echo=None, env_id: str = "drivesim/Track-v0", run_trials=None,
+                 resume: bool = False):
+        """``resume``: a resumed run appends to its heldout.csv, and its best.pt is replaced only
+        by a policy better than the best row there."""
         self.out_dir = Path(out_dir)
         self.tracks = list(tracks)
         # the held-out env is the training env's one-track twin: its settings (friction, sensors...), not its track
@@ -39,8 +42,12 @@ class HeldoutEvaluator:
         self._t0 = time.perf_counter()
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._csv_path = self.out_dir / "heldout.csv"
-        with open(self._csv_path, "w", newline="") as fh:
-            csv.writer(fh).writerow(HELDOUT_FIELDS)
+        earlier = _read_csv(self._csv_path) if resume else []
+        if earlier:
+            self.best = max((r["completion"], r["mean_return"]) for r in earlier)
+        else:
+            with open(self._csv_path, "w", newline="") as fh:
+                csv.writer(fh).writerow(HELDOUT_FIELDS)
         self._tb = None
         if tensorboard:
             from torch.utils.tensorboard import SummaryWriter

@@ -91,12 +91,16 @@ def add_regress_parser(subparsers) -> None:
 
 def _checkpoint_policy(path: str, env):
     """Driver factory for a checkpoint (module level, so that worker processes can unpickle
-    it). The scenario's env must have the checkpoint's spaces: agents.check_compatible,
-    here in the CLI because scenarios never imports agents."""
+    it). An env of other spaces than the checkpoint's (agents.check_compatible, here in the
+    CLI because scenarios never imports agents) is not applicable: the run is skipped."""
     import agents
+    from scenarios.drivers import NotApplicable
 
     policy = agents.load_policy(path)
-    agents.check_compatible(policy, env, env.spec.id)
+    try:
+        agents.check_compatible(policy, env, env.spec.id if env.spec else "this scenario's env")
+    except agents.CheckpointError as err:
+        raise NotApplicable(str(err)) from None
     return policy
 
 
@@ -198,6 +202,9 @@ def run_regress(args) -> int:
         else:
             result = run_suite(suite, driver=driver, workers=args.workers, baseline=baseline, progress=progress,
                                record=record, mapper=mapper)
+    if result.runs and all(r.status == "n/a" for r in result.runs):
+        why = result.runs[0].notes[0] if result.runs[0].notes else ""
+        raise CLIError(f"driver {dname!r} can drive no scenario of suite {suite.name!r} ({why})")
     if baseline is not None:
         result.baseline = str(args.baseline or baseline_path)
     result.notes.extend(notes)

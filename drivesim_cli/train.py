@@ -167,8 +167,9 @@ def _check_out_dir(out: Path, overwrite: bool) -> None:
     print(f"drivesim train: --overwrite: removed the previous run in {out}", file=sys.stderr)
 
 
-def _heldout_evaluator(args, env_kwargs: dict, ray_session=None):
-    """The held-out lap evaluation callback for drivesim envs (None when not asked for)."""
+def _heldout_evaluator(args, env_kwargs: dict, ray_session=None, resume: bool = False):
+    """The held-out lap evaluation callback for drivesim envs (None when not asked for);
+    ``resume`` goes on with the run's heldout.csv and best score."""
     if args.heldout < 0 or args.eval_every <= 0:
         raise CLIError("--heldout must be >= 0 and --eval-every > 0")
     if not args.heldout:
@@ -182,7 +183,8 @@ def _heldout_evaluator(args, env_kwargs: dict, ray_session=None):
     from drivesim.evaluation import heldout_tracks
 
     return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard, echo=_echo(args),
-                            env_id=args.env, run_trials=ray_session.lap_trials if ray_session is not None else None)
+                            env_id=args.env, run_trials=ray_session.lap_trials if ray_session is not None else None,
+                            resume=resume)
 
 
 def _summary(result) -> None:
@@ -195,12 +197,19 @@ def _summary(result) -> None:
 
 
 def add_resume_parser(sub) -> None:
-    p = sub.add_parser("resume", help="continue a training run from its checkpoint")
+    p = sub.add_parser("resume", help="continue a training run from its checkpoint",
+                       description="Continue a run from its checkpoint.pt. Edits to its config.toml are validated: "
+                                   "those a resumed run can take (learning rates, clip range, epochs, ...) are applied "
+                                   "and printed; any other change is refused, naming it.")
     p.add_argument("--out", required=True, help="the run directory given to `drivesim train --out`")
     _budget(p)
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP + "; default: the checkpoint's worker count")
+    p.add_argument("--heldout", type=int, default=0, metavar="N",
+                   help="drivesim envs: go on driving N held-out tracks every --eval-every steps, extending "
+                        "heldout.csv and best.pt (give the N the run was trained with)")
+    p.add_argument("--eval-every", type=int, default=50_000, metavar="STEPS", help="held-out evaluation period (default 50,000)")
     p.set_defaults(func=run_resume)
 
 
@@ -215,22 +224,34 @@ def run_resume(args) -> int:
     try:
         ckpt = agents.load_checkpoint(checkpoint)
         env_id = checkpoint_env_id(ckpt["env_id"], checkpoint)
-    except agents.CheckpointError as err:
+        cfg, changes = agents.resumed_config(ckpt, Path(args.out) / "config.toml")
+    except (agents.CheckpointError, agents.ConfigError) as err:
         raise CLIError(str(err)) from None
-    num_envs = int(ckpt["config"].get("num_envs", 1))
+    for key, (old, new) in changes.items():
+        print(f"drivesim resume: config.toml changes {key}: {old!r} -> {new!r}", file=sys.stderr)
+    num_envs = int(cfg.num_envs)
     check_workers(args, cap=num_envs, what="env workers")
     recorded = ckpt.get("collector") or {"kind": "local", "workers": 1}
     ray_workers = recorded["workers"] if recorded.get("kind") == "ray" else None
     if ray_workers and args.ray is None:
         print(f"drivesim resume: this run collected with {ray_workers} Ray env workers; resuming locally "
               f"(give --ray ADDRESS to go on with Ray workers)", file=sys.stderr)
+    args.env = env_id
     with session(args.ray) as ray_session:
         make_collector = _ray_collector(ray_session, args, num_envs, default_workers=ray_workers)
+        evaluator = _heldout_evaluator(args, dict(ckpt["env_kwargs"]), ray_session, resume=True)
+        if evaluator is None and (Path(args.out) / "heldout.csv").exists():
+            print("drivesim resume: this run has heldout.csv; without --heldout N it is not extended and best.pt "
+                  "is not updated", file=sys.stderr)
         try:
             result = agents.resume(args.out, steps=args.steps, episodes=args.episodes, progress=not args.no_progress,
-                                   tensorboard=not args.no_tensorboard, env_id=env_id, make_collector=make_collector)
+                                   tensorboard=not args.no_tensorboard, env_id=env_id, make_collector=make_collector,
+                                   config=cfg, callback=evaluator, callback_every=args.eval_every)
         except (agents.CheckpointError, agents.ConfigError) as err:
             raise CLIError(str(err)) from None
+        finally:
+            if evaluator is not None:
+                evaluator.close()
     _summary(result)
     return 0
 

@@ -35,7 +35,7 @@ def baseline_dict(result) -> dict:
             r.key: {"status": r.status, "trajectory_hash": r.trajectory_hash,
                     "metrics": {k: v for k, v in r.metrics.items() if k != "stop_reason"}}
             for r in result.runs
-            if r.status != "error"
+            if r.status not in ("error", "n/a")
         },
     }
 
@@ -109,10 +109,11 @@ def update_problems(result, old: dict | None) -> list[str]:
     if old is not None:
         if old.get("driver") != result.driver:
             problems.append(f"the baseline was recorded with driver {old.get('driver')!r}, this run used {result.driver!r}")
-        measured = {r.key for r in result.runs if r.status not in ("fail", "error")}
-        dropped = sorted(set(old.get("runs", {})) - measured - {r.key for r in result.runs})
+        recorded = {r.key for r in result.runs if r.status not in ("error", "n/a")}
+        named = {r.key for r in result.runs if r.status in ("fail", "error")}  # already listed
+        dropped = sorted(set(old.get("runs", {})) - recorded - named)
         if dropped:
-            problems.append(f"{len(dropped)} baseline entries were not run and would be deleted: {', '.join(dropped[:5])}"
+            problems.append(f"{len(dropped)} baseline entries were not measured and would be deleted: {', '.join(dropped[:5])}"
                             + (" ..." if len(dropped) > 5 else ""))
     return problems
 

@@ -25,6 +25,12 @@ import numpy as np
 BUILTIN_DRIVERS = ("reference", "random", "zero")
 
 
+class NotApplicable(Exception):
+    """Raised by a driver factory for an env it cannot drive (another observation or action
+    space, a family it has no driver for): the run is reported as N/A and skipped, not as
+    an error."""
+
+
 @dataclass(frozen=True)
 class Driver:
     name: str
@@ -76,7 +82,7 @@ def reference_driver(env):
         from scenarios.highway import LaneFollower
 
         return LaneFollower(env)
-    raise ValueError(f"no reference driver for {type(env.unwrapped).__name__}")
+    raise NotApplicable(f"no reference driver for {type(env.unwrapped).__name__}")
 
 
 def driver_name(spec: Any) -> str:

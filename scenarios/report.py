@@ -5,6 +5,8 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from drivesim.atomic import atomic_write
+
 from scenarios.baseline import write_json_atomic
 from scenarios.runner import SuiteResult, _fmt
 
@@ -40,6 +42,11 @@ def format_table(result: SuiteResult) -> str:
     lines.append("")
     lines.append(f"suite {result.suite!r}, driver {result.driver!r}: {len(result.runs)} runs ({summary}) "
                  f"in {result.wall_time:.1f} s on {result.workers} worker(s)")
+    skipped = [r for r in result.runs if r.status == "n/a"]
+    if skipped:
+        why = sorted({r.notes[0] for r in skipped if r.notes})
+        lines.append(f"not applicable ({len(skipped)} run(s) skipped, the driver cannot drive them): "
+                     + ", ".join(sorted({r.scenario for r in skipped})) + (f" ({'; '.join(why[:2])})" if why else ""))
     for note in result.notes:
         lines.append(f"note: {note}")
     if result.failures:
@@ -64,7 +71,7 @@ def junit_xml(result: SuiteResult) -> str:
         "testsuite", name=result.suite, tests=str(len(result.runs)),
         failures=str(sum(r.failed and r.status != "error" for r in result.runs)),
         errors=str(sum(r.status == "error" for r in result.runs)),
-        skipped=str(sum(r.status == "xfail" for r in result.runs)),
+        skipped=str(sum(r.status in ("xfail", "n/a") for r in result.runs)),
         time=f"{result.wall_time:.3f}",
     )
     props = ET.SubElement(suite, "properties")
@@ -80,6 +87,8 @@ def junit_xml(result: SuiteResult) -> str:
             el.text = "\n".join(r.reasons())
         elif r.status == "xfail":
             ET.SubElement(case, "skipped", message="expected failure: " + "; ".join(r.criteria_failures))
+        elif r.status == "n/a":
+            ET.SubElement(case, "skipped", message="not applicable: " + "; ".join(r.notes))
         out = ET.SubElement(case, "system-out")
         out.text = " ".join(f"{k}={_fmt(v)}" for k, v in r.metrics.items() if k != "lap_times") + \
             f" hash={r.trajectory_hash}"
@@ -88,6 +97,5 @@ def junit_xml(result: SuiteResult) -> str:
 
 
 def write_junit(path: str | Path, result: SuiteResult) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(junit_xml(result), encoding="utf-8")
+    with atomic_write(path) as fh:
+        fh.write(junit_xml(result))

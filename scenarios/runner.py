@@ -15,12 +15,13 @@ import sys
 import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from scenarios.drivers import check_driver, driver_name, make_policy
+from scenarios.drivers import NotApplicable, check_driver, driver_name, make_policy
 from scenarios.metrics import graded_metrics
 from scenarios.spec import CRITERIA, METRICS, Scenario, Suite
 from scenarios.trajectory import TrajectoryRecorder
@@ -34,7 +35,7 @@ class RunResult:
     scenario: str
     seed: int
     driver: str
-    status: str = "pass"  # pass | fail | xfail | xpass | error
+    status: str = "pass"  # pass | fail | xfail | xpass | error | n/a (the driver cannot drive this env)
     metrics: dict[str, Any] = field(default_factory=dict)
     criteria_failures: list[str] = field(default_factory=list)
     regressions: list[str] = field(default_factory=list)
@@ -68,6 +69,8 @@ class RunResult:
     def verdict(self) -> str:
         if self.status == "error":
             return "ERROR"
+        if self.status == "n/a":
+            return "N/A"
         if self.nondeterministic:
             return "NONDETERMINISTIC"
         if self.status == "fail":
@@ -128,7 +131,7 @@ class SuiteResult:
             "baseline": self.baseline,
             "notes": self.notes,
             "counts": {v: sum(r.verdict == v for r in self.runs)
-                       for v in ("PASS", "FAIL", "XFAIL", "XPASS", "ERROR", "REGRESSED", "NONDETERMINISTIC")},
+                       for v in ("PASS", "FAIL", "XFAIL", "XPASS", "ERROR", "REGRESSED", "NONDETERMINISTIC", "N/A")},
             "repeat": self.repeat,
             "failures": [{"run": r.key, "verdict": r.verdict, "reasons": r.reasons()} for r in self.failures],
             "runs": [r.to_dict() for r in self.runs],
@@ -282,6 +285,9 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
             result.status = "xfail" if xfail else "fail"
         else:
             result.status = "xpass" if xfail else "pass"
+    except NotApplicable as err:  # the driver cannot drive this env: skipped, not an error
+        result.status = "n/a"
+        result.notes.append(str(err))
     except Exception:  # noqa: BLE001 - a broken run is reported, not raised
         result.status = "error"
         result.error = traceback.format_exc()
@@ -339,12 +345,35 @@ def _start_method() -> str:
     return "spawn"
 
 
+def _pool_round(tasks: list[tuple], workers: int, ctx, done: Callable[[RunResult], None]) -> list[tuple]:
+    """Run ``tasks`` in a process pool, passing each result to ``done``; returns the tasks that
+    never finished because a worker process died and broke the pool."""
+    lost = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
+        futures = {pool.submit(_run_task, task): task for task in tasks}
+        for fut in as_completed(futures):
+            try:
+                r = fut.result()
+            except BrokenProcessPool:
+                lost.append(futures[fut])
+                continue
+            done(r)
+    return lost
+
+
+def _died(task: tuple) -> RunResult:
+    scenario, seed, driver = task[0], task[1], task[2]
+    return RunResult(scenario=scenario.name, seed=int(seed), driver=driver_name(driver), status="error",
+                     error="the worker process running this scenario died (killed by a signal, os._exit, or a "
+                           "crash in native code); the other runs went on")
+
+
 # -- baseline comparison --------------------------------------------------------------
 
 def compare_run(run: RunResult, entry: dict | None, suite: Suite, scenario: Scenario) -> None:
     """Append to ``run.regressions`` every metric worse than ``entry`` beyond its tolerance,
     and a changed trajectory hash."""
-    if run.status == "error":
+    if run.status in ("error", "n/a"):
         return
     if entry is None:
         run.notes.append("not in the baseline")
@@ -401,14 +430,19 @@ def run_suite(
         if method == "fork":
             _preload(suite)  # forked workers inherit the imports
         ctx = multiprocessing.get_context(method)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
-            # the longest runs first, so that the workers finish together
-            futures = [pool.submit(_run_task, task) for task in sorted(tasks, key=_cost, reverse=True)]
-            for fut in as_completed(futures):
-                r = fut.result()
-                results.append(r)
-                if progress:
-                    progress(r, len(results), len(tasks))
+
+        def done(r: RunResult) -> None:
+            results.append(r)
+            if progress:
+                progress(r, len(results), len(tasks))
+
+        # the longest runs first, so that the workers finish together
+        lost = _pool_round(sorted(tasks, key=_cost, reverse=True), workers, ctx, done)
+        # a worker died (os._exit, a signal, a crash in native code) and took the pool with it:
+        # run each unfinished task alone, so that only the one that kills its process is an ERROR
+        for task in lost:
+            if _pool_round([task], 1, ctx, done):
+                done(_died(task))
     results.sort(key=lambda r: order[(r.scenario, r.seed)])
     out = SuiteResult(suite=suite.name, driver=driver_name(driver), runs=results, workers=workers)
     if baseline is not None:

@@ -132,3 +132,48 @@ def test_rewritten_baselines_and_reports_respect_the_umask(suite, tmp_path, caps
         os.umask(old)
     for name in ("baseline.json", "r.json"):
         assert (tmp_path / name).stat().st_mode & 0o777 == 0o644, name
+
+
+def _dies_on_hairpins(env):
+    import drivesim
+
+    if env.unwrapped.track.name == "hairpins":
+        os._exit(3)  # as a segfault in native code would: no exception, the process is gone
+    return drivesim.ReferenceDriver(env)
+
+
+def test_a_worker_process_that_dies_is_one_error_and_the_suite_goes_on(suite, tmp_path):
+    import scenarios
+
+    (tmp_path / "dies.toml").write_text(textwrap.dedent(SHORT).replace('"oval"', '"hairpins"').replace("[0, 1]", "[0]"))
+    (tmp_path / "suite.toml").write_text('name = "tiny"\nscenarios = ["short.toml", "dies.toml"]\n')
+    result = scenarios.run_suite(scenarios.load_suite(tmp_path / "suite.toml"),
+                                 scenarios.Driver("reference", _dies_on_hairpins), workers=2)
+    verdicts = {r.key: r.verdict for r in result.runs}
+    assert verdicts == {"short/seed=0": "PASS", "short/seed=1": "PASS", "dies/seed=0": "ERROR"}
+    assert "worker process" in result.runs[-1].error
+
+
+MIXED = 'name = "mixed"\nscenarios = ["lap-oval", "racetrack"]\n'
+
+
+def test_a_driver_that_cannot_drive_a_scenario_skips_it_as_not_applicable(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mixed.toml").write_text(MIXED)
+    code, out, _ = regress(capsys, "--suite", str(tmp_path / "mixed.toml"), "--checkpoint", "pretrained",
+                           "--junit", str(tmp_path / "j.xml"))
+    assert code == 0, out
+    assert "racetrack  0     N/A" in out and "not applicable (1 run(s) skipped" in out and "racetrack" in out.split("not applicable")[1]
+    report = json.loads((tmp_path / "runs" / "regress" / "mixed.pretrained.json").read_text())
+    assert report["counts"]["N/A"] == 1 and report["passed"]
+    assert 'skipped="1"' in (tmp_path / "j.xml").read_text()
+
+
+def test_a_checkpoint_that_fits_no_scenario_is_bad_input(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mixed.toml").write_text(MIXED)
+    assert main(["train", "--env", "CartPole-v1", "--algo", "ppo", "--steps", "64", "--out", str(tmp_path / "cp"),
+                 "--no-progress", "--no-tensorboard", "--set", "n_steps=32", "--set", "batch_size=32"]) == 0
+    capsys.readouterr()
+    code, _, err = regress(capsys, "--suite", str(tmp_path / "mixed.toml"), "--checkpoint", str(tmp_path / "cp"))
+    assert code == 2 and "can drive no scenario of suite 'mixed'" in err and "does not match" in err

@@ -34,6 +34,13 @@ def finished_run(tmp_path_factory):
     return out
 
 
+def set_key(config_toml, line):
+    """Replace the `key = ...` line of config.toml (or append it, for a new key)."""
+    key = line.split("=")[0].strip()
+    lines = [l for l in config_toml.read_text().splitlines() if l.split("=")[0].strip() != key]
+    config_toml.write_text("\n".join(lines + [line]) + "\n")
+
+
 def snapshot(folder):
     return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
@@ -83,9 +90,7 @@ def test_a_diverging_run_never_saves_nan_over_a_good_checkpoint(finished_run, tm
     run_dir.mkdir()
     for name in ("checkpoint.pt", "config.toml"):
         (run_dir / name).write_bytes((finished_run / name).read_bytes())
-    ckpt = torch.load(run_dir / "checkpoint.pt", weights_only=True)
-    ckpt["config"]["lr"] = 1e308
-    torch.save(ckpt, run_dir / "checkpoint.pt")
+    set_key(run_dir / "config.toml", "lr = 1e308")  # an edit that resume applies
     before = (run_dir / "checkpoint.pt").read_bytes()
     code, _, err = run(capsys, "resume", "--out", str(run_dir), "--steps", "512", "--no-progress", "--no-tensorboard")
     assert code == 2 and "diverged" in err
@@ -117,3 +122,60 @@ def test_torch_threads_is_capped_at_the_cores_with_a_warning(tmp_path):
     finally:
         torch.set_num_threads(before)
     assert any("torch_threads" in str(w.message) and "1000" in str(w.message) for w in caught)
+
+
+@pytest.mark.parametrize("edit, message", [
+    ("hidden_sizes = [128]", "hidden_sizes = [128] (the run was trained with [64, 64])"),
+    ("no_such_key = 1", "unknown config key 'no_such_key'"),
+    ("gamma = 2.0", "'gamma'"),
+    ("lr = = 1", "not valid TOML"),
+])
+def test_resume_refuses_an_edited_config_naming_what_differs(finished_run, tmp_path, capsys, edit, message):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    for name in ("checkpoint.pt", "config.toml", "episodes.csv", "metrics.csv"):
+        (run_dir / name).write_bytes((finished_run / name).read_bytes())
+    set_key(run_dir / "config.toml", edit)
+    before = snapshot(run_dir)
+    code, _, err = run(capsys, "resume", "--out", str(run_dir), "--steps", "64", "--no-progress", "--no-tensorboard")
+    assert code == 2 and message in err and "config.toml" in err and "Traceback" not in err, err
+    assert snapshot(run_dir) == before
+
+
+def test_resume_applies_allowed_config_changes_and_says_so(finished_run, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    for name in ("checkpoint.pt", "config.toml"):
+        (run_dir / name).write_bytes((finished_run / name).read_bytes())
+    old_lr = agents.load_checkpoint(run_dir / "checkpoint.pt")["config"]["lr"]
+    set_key(run_dir / "config.toml", "lr = 1e-05")
+    set_key(run_dir / "config.toml", "n_epochs = 2")
+    code, _, err = run(capsys, "resume", "--out", str(run_dir), "--steps", "64", "--no-progress", "--no-tensorboard")
+    assert code == 0 and f"lr: {old_lr!r} -> 1e-05" in err and "n_epochs: 1 -> 2" in err
+    config = agents.load_checkpoint(run_dir / "checkpoint.pt")["config"]
+    assert config["lr"] == 1e-05 and config["n_epochs"] == 2
+    assert "lr = 1e-05" in (run_dir / "config.toml").read_text()
+
+
+def test_resume_heldout_extends_heldout_csv_and_best(tmp_path, capsys):
+    import csv
+
+    out = tmp_path / "run"
+    flags = ["--heldout", "1", "--eval-every", "64"]
+    assert main(train(out, *flags, env="drivesim/RandomTrack-v0")) == 0
+    best_before = agents.load_checkpoint(out / "best.pt")["counters"]["steps"]
+    code, _, err = run(capsys, "resume", "--out", str(out), "--steps", "128", "--no-progress", "--no-tensorboard", *flags)
+    assert code == 0, err
+    with open(out / "heldout.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["step"]) for r in rows] == [64, 128, 192, 256]
+    best_rows = [r for r in rows if r["best"] == "1"]
+    best = max(best_rows, key=lambda r: int(r["step"]))
+    assert agents.load_checkpoint(out / "best.pt")["counters"]["steps"] == int(best["step"]) >= best_before
+    # a resumed row is "best" only if it beats every earlier row
+    for i, r in enumerate(rows[2:], start=2):
+        key = (float(r["completion"]), float(r["mean_return"]))
+        assert (r["best"] == "1") == all(key > (float(e["completion"]), float(e["mean_return"])) for e in rows[:i])
+    # without --heldout, resume says that heldout.csv is not extended
+    code, _, err = run(capsys, "resume", "--out", str(out), "--steps", "64", "--no-progress", "--no-tensorboard")
+    assert code == 0 and "without --heldout" in err
