@@ -10,6 +10,7 @@ prefix dropped and ``/`` replaced by ``-``) and are picked when no config file i
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -182,12 +183,16 @@ def _coerce(cls: type, name: str, value: Any) -> Any:
             return value.lower() == "true"
         raise bad
     if kind is int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
             raise bad
         return int(value)
     if kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad
+        if not math.isfinite(value):  # NaN or infinity anywhere in a config is nonsense
+            raise ConfigError(f"config key '{name}': must be a finite number, got {value!r}")
         return float(value)
     if kind is str:
         if not isinstance(value, str):

@@ -13,10 +13,12 @@ import csv
 import math
 from pathlib import Path
 
-__all__ = ["plot_learning_curve"]
+__all__ = ["plot_learning_curve", "read_log"]
 
 
-def _read_csv(path: Path) -> list[dict[str, float]]:
+def read_log(path: Path) -> list[dict[str, float]]:
+    """The rows of a run's CSV log (episodes.csv, heldout.csv) as floats (blank or nan -> NaN);
+    no rows for a file that does not exist."""
     if not path.exists():
         return []
     with open(path, newline="") as fh:
@@ -33,8 +35,8 @@ def plot_learning_curve(run_dir: str | Path, png: str | Path, title: str = "") -
     import numpy as np
 
     run_dir = Path(run_dir)
-    episodes = _read_csv(run_dir / "episodes.csv")
-    heldout = _read_csv(run_dir / "heldout.csv")
+    episodes = read_log(run_dir / "episodes.csv")
+    heldout = read_log(run_dir / "heldout.csv")
     fig, ax = plt.subplots(figsize=(8, 4.5), dpi=110)
     if episodes:
         steps = np.array([e["step"] for e in episodes])

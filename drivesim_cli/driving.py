@@ -15,6 +15,8 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from drivesim.plots import read_log
+
 HELDOUT_FIELDS = ("step", "train_seconds", "wall_seconds", "completion", "mean_lap_time", "mean_lap_progress",
                   "mean_return", "collisions", "best")
 
@@ -42,7 +44,7 @@ class HeldoutEvaluator:
         self._t0 = time.perf_counter()
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._csv_path = self.out_dir / "heldout.csv"
-        earlier = _read_csv(self._csv_path) if resume else []
+        earlier = read_log(self._csv_path) if resume else []
         if earlier:
             self.best = max((r["completion"], r["mean_return"]) for r in earlier)
         else:

@@ -8,16 +8,24 @@ it on held-out tracks as it learns, then writes into ``--out``:
     evaluation.md     the best checkpoint against the reference driver on held-out tracks
     evaluation.json
     lap.mp4           the trained car driving a lap of the oval (H.264)
+
+They are made in a hidden staging folder inside ``--out`` and moved into place when the
+whole job has finished, so that an interrupted or failed quickstart leaves ``--out`` as it
+was (a previous quickstart's outputs are replaced only by complete new ones).
 """
 
 from __future__ import annotations
 
 import json
+import os
+import secrets
+import shutil
 import sys
 import time
 from pathlib import Path
 
 from drivesim_cli import CLIError
+from drivesim_cli.checks import writable_dir
 
 DEFAULT_ENV = "drivesim/RandomTrack-v0"
 DEFAULT_STEPS = 1_000_000  # the pretrained driver's recipe: the same seed reproduces it
@@ -43,12 +51,7 @@ def add_quickstart_parser(sub) -> None:
 
 
 def run(args) -> int:
-    import agents
-    from drivesim import ReferenceDriver, is_drivesim_env
-    from drivesim.evaluation import TEST_SEED_START, evaluation_table, heldout_tracks, lap_trials
-    from drivesim.plots import plot_learning_curve
-
-    from drivesim_cli.driving import HeldoutEvaluator
+    from drivesim import is_drivesim_env
 
     if args.steps <= 0:
         raise CLIError(f"--steps must be positive, got {args.steps}")
@@ -59,7 +62,30 @@ def run(args) -> int:
     if not is_drivesim_env(args.env):
         raise CLIError(f"--env {args.env!r} is not a drivesim env")
     out = Path(args.out)
-    run_dir = out / "run"
+    writable_dir(out, "--out")
+    out.mkdir(parents=True, exist_ok=True)
+    # Everything is made in a staging folder inside --out and moved into place only when the
+    # whole job is done: an interrupted or failed quickstart leaves a previous one untouched.
+    stage = out / f".quickstart-{secrets.token_hex(4)}"
+    os.mkdir(stage, 0o777)  # the umask applies (mkdtemp's 0700 would stick to run/)
+    try:
+        outputs = _quickstart(args, stage, out)
+        _publish(stage, out, outputs)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return 0
+
+
+def _quickstart(args, stage: Path, out: Path) -> list[str]:
+    """Train, plot, evaluate and render into ``stage``; texts name the final paths in ``out``."""
+    import agents
+    from drivesim import ReferenceDriver
+    from drivesim.evaluation import TEST_SEED_START, evaluation_table, heldout_tracks, lap_trials
+    from drivesim.plots import plot_learning_curve
+
+    from drivesim_cli.driving import HeldoutEvaluator
+
+    run_dir = stage / "run"
     tracks = heldout_tracks(args.heldout)
     every = args.eval_every
     from tqdm import tqdm
@@ -78,9 +104,10 @@ def run(args) -> int:
         evaluator.close()
     best = run_dir / "best.pt"
     checkpoint = best if best.exists() else result.checkpoint
+    final_checkpoint = out / "run" / checkpoint.name
 
     echo("[2/4] plotting the learning curve")
-    curve = plot_learning_curve(run_dir, out / "learning_curve.png", title=f"{args.algo} on {args.env}, seed {args.seed}")
+    plot_learning_curve(run_dir, stage / "learning_curve.png", title=f"{args.algo} on {args.env}, seed {args.seed}")
 
     # the best checkpoint was picked on `tracks`: judge it on others, never seen at all
     test_tracks = heldout_tracks(args.heldout, start=TEST_SEED_START)
@@ -89,23 +116,35 @@ def run(args) -> int:
     mine = lap_trials(lambda env: policy, test_tracks)
     ref = lap_trials(lambda env: ReferenceDriver(env), test_tracks)
     table, data = evaluation_table(mine, ref, agent_name=f"{args.algo} ({checkpoint.name})")
-    header = (f"# Evaluation of {checkpoint}\n\nTrained {result.steps:,} env steps in {result.train_seconds:.0f} s "
+    header = (f"# Evaluation of {final_checkpoint}\n\nTrained {result.steps:,} env steps in {result.train_seconds:.0f} s "
               f"on {args.env} (seed {args.seed}); best checkpoint picked on held-out tracks {tracks[0]} to "
               f"{tracks[-1]}; evaluated on test tracks {test_tracks[0]} to {test_tracks[-1]}, seen by neither.\n\n")
-    (out / "evaluation.md").write_text(header + table)
-    (out / "evaluation.json").write_text(json.dumps({"checkpoint": str(checkpoint), "steps": result.steps,
-                                                     "train_seconds": result.train_seconds, **data}, indent=2))
-    video = None
+    (stage / "evaluation.md").write_text(header + table)
+    (stage / "evaluation.json").write_text(json.dumps({"checkpoint": str(final_checkpoint), "steps": result.steps,
+                                                       "train_seconds": result.train_seconds, **data}, indent=2))
+    outputs = ["run", "learning_curve.png", "evaluation.md", "evaluation.json"]
     if not args.no_video:
-        video = _render_lap(policy, args.video_track, out / "lap.mp4", echo)
+        _render_lap(policy, args.video_track, stage / "lap.mp4", echo)
+        outputs.append("lap.mp4")
     echo(f"done in {time.perf_counter() - t0:.0f} s")
     print(table)
     print("wrote:")
-    for label, path in (("checkpoint", checkpoint), ("learning curve", curve), ("evaluation", out / "evaluation.md"),
-                        ("evaluation (JSON)", out / "evaluation.json"), ("video", video), ("TensorBoard", run_dir / "tb")):
+    for label, path in (("checkpoint", final_checkpoint), ("learning curve", out / "learning_curve.png"),
+                        ("evaluation", out / "evaluation.md"), ("evaluation (JSON)", out / "evaluation.json"),
+                        ("video", None if args.no_video else out / "lap.mp4"), ("TensorBoard", out / "run" / "tb")):
         if path is not None:
             print(f"  {label:18s} {path}")
-    return 0
+    return outputs
+
+
+def _publish(stage: Path, out: Path, names: list[str]) -> None:
+    """Move the finished outputs from ``stage`` into ``out``, each replacing its old copy
+    (an old run/ goes into the stage, which is then removed)."""
+    for name in names:
+        target = out / name
+        if (stage / name).is_dir() and target.is_dir():
+            os.replace(target, stage / f"old-{name}")
+        os.replace(stage / name, target)
 
 
 def _render_lap(policy, track: str, path: Path, echo) -> Path:
