@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from drivesim_cli import CLIError
+from drivesim_cli.checks import seed as seed_type
 from drivesim_cli.checks import writable_dir
 
 DEFAULT_ENV = "drivesim/RandomTrack-v0"
@@ -39,7 +40,7 @@ def add_quickstart_parser(sub) -> None:
                                    "tracks against the reference driver, plot its learning curve and render a lap.")
     p.add_argument("--out", default="runs/quickstart", help="output directory (default runs/quickstart)")
     p.add_argument("--steps", type=int, default=DEFAULT_STEPS, help=f"training budget in env steps (default {DEFAULT_STEPS:,})")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_type, default=0)
     p.add_argument("--algo", default="hybrid", choices=ALGORITHMS)
     p.add_argument("--env", default=DEFAULT_ENV, help=f"a drivesim env id (default {DEFAULT_ENV})")
     p.add_argument("--heldout", type=int, default=20, metavar="N", help="held-out tracks for evaluation (default 20)")

@@ -63,7 +63,6 @@ def test_bad_checkpoint_is_a_clean_error(tmp_path, capsys):
 def test_eval_and_regress_refuse_a_checkpoint_made_for_other_spaces(tmp_path, capsys):
     import gymnasium as gym
 
-    import agents
     import drivesim  # noqa: F401  (registers the ids)
     from drivesim_cli.regress import _checkpoint_policy
 
@@ -72,7 +71,10 @@ def test_eval_and_regress_refuse_a_checkpoint_made_for_other_spaces(tmp_path, ca
                  "--no-tensorboard", "--set", "n_steps=32"]) == 0
     code, _, err = run(capsys, "eval", "--checkpoint", str(out), "--episodes", "1", "--env", "drivesim/Track-v0")
     assert code == 2 and "observation space Box(shape=(4,)) does not match env 'drivesim/Track-v0'" in err
+    from scenarios.drivers import NotApplicable
+
     env = gym.make("drivesim/Track-v0")
-    with pytest.raises(agents.CheckpointError, match="does not match env 'drivesim/Track-v0'.*trained on 'CartPole-v1'"):
+    # in regress, a scenario of other spaces is not applicable to the checkpoint (skipped, issue 9)
+    with pytest.raises(NotApplicable, match="does not match env 'drivesim/Track-v0'.*trained on 'CartPole-v1'"):
         _checkpoint_policy(str(out / "checkpoint.pt"), env)
     env.close()
