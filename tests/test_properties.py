@@ -24,8 +24,11 @@ import agents
 import drivesim
 from agents.config import CONFIG_CLASSES, parse_overrides, resolve_config
 
-FAST = settings(max_examples=60, deadline=2000, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
-RUNS = settings(max_examples=8, deadline=20_000, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
+# derandomize: the same examples in every run (the suite is seeded); no example database in the tree
+FAST = settings(max_examples=60, deadline=2000, suppress_health_check=[HealthCheck.too_slow], derandomize=True,
+                database=None)
+RUNS = settings(max_examples=8, deadline=20_000, suppress_health_check=[HealthCheck.too_slow], derandomize=True,
+                database=None)
 
 # -- values of every kind, of which TOML can hold all but None -------------------------------
 finite = st.floats(-1e6, 1e6, allow_nan=False)
