@@ -10,12 +10,8 @@ from __future__ import annotations
 import hashlib
 import math
 import multiprocessing
-import os
-import sys
 import time
 import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable, Iterable
 
@@ -23,6 +19,9 @@ import numpy as np
 
 from scenarios.drivers import NotApplicable, check_driver, driver_name, make_policy
 from scenarios.metrics import graded_metrics
+from scenarios.pool import run_tasks
+from scenarios.pool import start_method as _start_method
+from scenarios.pool import worker_init as _worker_init
 from scenarios.spec import CRITERIA, METRICS, Scenario, Suite
 from scenarios.trajectory import TrajectoryRecorder
 
@@ -306,13 +305,6 @@ def _run_task(task: tuple) -> RunResult:
     return run_scenario(scenario, seed, driver, overrides, record=bool(record and record[0]))
 
 
-def _worker_init() -> None:
-    # one thread per worker: the workers are the parallelism
-    # (set before anything imports torch: a checkpoint driver's torch then uses one thread)
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-
-
 def _cost(task: tuple) -> float:
     """A rough guess of a run's wall time, to start the longest first."""
     sc = task[0]
@@ -331,34 +323,6 @@ def _preload(suite: Suite) -> None:
             import scenarios.highway  # noqa: F401
     except ImportError:
         pass
-
-
-def _start_method() -> str:
-    """``fork`` where it is safe and available (fast: nothing is imported again), else
-    ``spawn`` (torch in the parent may hold threads that a forked child would inherit
-    half-way). ``SCENARIOS_START_METHOD`` overrides."""
-    method = os.environ.get("SCENARIOS_START_METHOD")
-    if method:
-        return method
-    if "fork" in multiprocessing.get_all_start_methods() and "torch" not in sys.modules:
-        return "fork"
-    return "spawn"
-
-
-def _pool_round(tasks: list[tuple], workers: int, ctx, done: Callable[[RunResult], None]) -> list[tuple]:
-    """Run ``tasks`` in a process pool, passing each result to ``done``; returns the tasks that
-    never finished because a worker process died and broke the pool."""
-    lost = []
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init) as pool:
-        futures = {pool.submit(_run_task, task): task for task in tasks}
-        for fut in as_completed(futures):
-            try:
-                r = fut.result()
-            except BrokenProcessPool:
-                lost.append(futures[fut])
-                continue
-            done(r)
-    return lost
 
 
 def _died(task: tuple) -> RunResult:
@@ -436,13 +400,8 @@ def run_suite(
             if progress:
                 progress(r, len(results), len(tasks))
 
-        # the longest runs first, so that the workers finish together
-        lost = _pool_round(sorted(tasks, key=_cost, reverse=True), workers, ctx, done)
-        # a worker died (os._exit, a signal, a crash in native code) and took the pool with it:
-        # run each unfinished task alone, so that only the one that kills its process is an ERROR
-        for task in lost:
-            if _pool_round([task], 1, ctx, done):
-                done(_died(task))
+        # the longest runs first, so that the workers finish together; a dead worker is one ERROR
+        run_tasks(sorted(tasks, key=_cost, reverse=True), _run_task, workers, ctx, _worker_init, done, _died)
     results.sort(key=lambda r: order[(r.scenario, r.seed)])
     out = SuiteResult(suite=suite.name, driver=driver_name(driver), runs=results, workers=workers)
     if baseline is not None:

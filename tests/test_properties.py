@@ -262,3 +262,103 @@ def test_any_bytes_as_a_scenario_file_are_a_scenario_error(data):
         assert str(path) in str(err)
     finally:
         path.unlink()
+
+
+# -- track files and env keyword sets (drivesim's EnvConfig and track loader) ----------------
+
+from drivesim.config import EnvConfig, EnvConfigError  # noqa: E402
+
+TRACK_FIELDS = ("name", "description", "width", "centerline", "smooth", "start", "obstacles", "track")
+coordinates = st.one_of(finite, st.sampled_from([1e12, -1e12, 1e6, float("nan"), float("inf")]))
+points = st.lists(st.one_of(st.lists(coordinates, min_size=2, max_size=2), st.lists(coordinates, max_size=3), scalars),
+                  max_size=12)
+obstacles = st.lists(st.one_of(st.fixed_dictionaries({}, optional={k: values for k in ("s", "offset", "length", "width",
+                                                                                       "x", "y", "angle", "bogus")}),
+                               scalars), max_size=2)
+track_tables = st.fixed_dictionaries({}, optional={
+    "name": st.one_of(st.text(string.ascii_lowercase, min_size=1, max_size=6), scalars),
+    "description": st.one_of(st.text(max_size=8), scalars), "width": values, "centerline": st.one_of(points, scalars),
+    "smooth": values, "obstacles": obstacles,
+    "start": st.one_of(st.fixed_dictionaries({}, optional={"x": values, "y": values, "heading": values}), scalars),
+    "bogus": scalars,
+})
+
+
+@st.composite
+def ring_tracks(draw):
+    """Valid tracks: a ring (an ellipse, a little noise) of 16 to 48 points, 8 to 14 m wide."""
+    n = draw(st.integers(16, 48))
+    rx = draw(st.floats(80, 250))
+    ry = draw(st.floats(max(80, rx / 2), min(250, rx * 2)))
+    noise = draw(st.lists(st.floats(-0.5, 0.5), min_size=n, max_size=n))
+    pts = [[rx * math.cos(2 * math.pi * i / n) + e, ry * math.sin(2 * math.pi * i / n) + e] for i, e in enumerate(noise)]
+    return {"name": "ring", "description": "a generated ring", "width": draw(st.floats(8, 14)), "centerline": pts}
+
+
+def check_track_error(err: drivesim.TrackError, path: Path) -> None:
+    message = str(err)
+    assert any(f in message for f in TRACK_FIELDS), message
+
+
+@FAST
+@given(track_tables)
+def test_any_track_file_loads_or_is_a_track_error_naming_the_field(table):
+    path = write(to_toml(table))
+    try:
+        track = drivesim.load_track(path)
+    except drivesim.TrackError as err:
+        check_track_error(err, path)
+    else:
+        assert track.length > 0 and track.width > 0
+    finally:
+        path.unlink()
+
+
+@FAST
+@given(st.binary(max_size=64))
+def test_any_bytes_as_a_track_file_are_a_track_error(data):
+    path = write(data)
+    try:
+        drivesim.load_track(path)
+    except drivesim.TrackError as err:
+        assert path.name in str(err)
+    finally:
+        path.unlink()
+
+
+@RUNS
+@given(ring_tracks(), st.integers(0, 2**31))
+def test_valid_track_files_load_and_drive(table, seed):
+    path = write(to_toml(table))
+    try:
+        env = gym.make("drivesim/Track-v0", track=str(path), max_steps=30)
+        obs, _ = env.reset(seed=seed)
+        driver = drivesim.ReferenceDriver(env)
+        for _ in range(30):
+            obs, reward, terminated, truncated, _ = env.step(driver(obs))
+            assert env.observation_space.contains(obs) and math.isfinite(reward)
+            if terminated or truncated:
+                break
+        env.close()
+    finally:
+        path.unlink()
+
+
+SETTINGS = [f.name for f in dataclasses.fields(EnvConfig) if f.name not in ("render_mode",)]
+env_kwargs = st.dictionaries(st.one_of(st.sampled_from(SETTINGS), st.sampled_from(["nonsense", "Friction"])),
+                             st.one_of(values, st.sampled_from(["oval", "random:-1", "random:5", "hairpins", "mild"])),
+                             max_size=3)
+
+
+@FAST
+@given(env_kwargs, st.sampled_from(["drivesim/Track-v0", "drivesim/RandomTrack-v0"]))
+def test_any_env_keywords_make_an_env_or_an_env_config_error_naming_the_key(kwargs, env_id):
+    try:
+        env = gym.make(env_id, **kwargs)
+    except EnvConfigError as err:
+        assert err.key is not None and (err.key.split(".")[0] in kwargs or err.key in SETTINGS), (str(err), kwargs)
+    else:
+        obs, _ = env.reset(seed=0)
+        obs, *_ = env.step(np.zeros(2, np.float32))
+        assert env.observation_space.contains(obs)
+        env.close()
