@@ -384,19 +384,17 @@ class _Run:
         self.close_collector()
 
 
-# Config keys a resumed run may change by editing its config.toml: what the algorithms read
-# afresh at every update. The rest shape the networks, the optimiser state or the envs (or
-# are the algorithm itself), so changing them means a new run.
+# Config keys a resumed run may change in its config.toml: those read afresh at every update (the
+# rest shape the networks, the optimiser state or the envs, or are the algorithm: a new run).
 RESUMABLE_KEYS = ("lr", "lr_actor", "lr_critic", "lr_schedule", "clip_eps", "clip_schedule", "ent_coef", "vf_coef",
                   "target_kl", "n_epochs", "batch_size", "n_steps", "max_grad_norm", "gae_lambda", "gamma",
                   "sde_sample_freq", "norm_adv", "clip_vloss", "torch_threads", "log_interval", "vectorization")
 
 
 def resumed_config(ckpt: dict[str, Any], config_toml: str | Path) -> tuple[CommonConfig, dict[str, tuple[Any, Any]]]:
-    """The config a resumed run goes on with: the checkpoint's, with the changes made to the
-    run's ``config.toml`` since (validated as any config; only RESUMABLE_KEYS may change).
-    Returns it and the changes applied (key -> (old, new)); raises ConfigError naming the file
-    and what differs otherwise."""
+    """The config a resumed run goes on with: the checkpoint's, with the edits of the run's
+    ``config.toml`` (validated as any config; only RESUMABLE_KEYS may change). Returns it and
+    the changes (key -> (old, new)); a ConfigError names the file and what differs otherwise."""
     algo = ckpt["algo"]
     saved = make_config(algo, ckpt["config"])
     path = Path(config_toml)
