@@ -13,9 +13,9 @@ Trains the shipped preset (``hybrid`` on ``drivesim/RandomTrack-v0``, 8 sync env
 2. **under cProfile**, for the function-level detail: the same buckets from cumulative
    times, and the top functions by cumulative and by self time.
 
-Both count this thread's CPU time (`CLOCK`), not wall time: the machine is shared and a
-process waits for a core at random points. The raw-loop anchors report steps per wall
-second and per CPU second; the ratios are taken per CPU second.
+Both count wall time (see `CLOCK`); the machine is shared, and the waits for a core dilate
+every bucket alike. The raw-loop anchors report steps per wall second and per CPU second
+(process time); the ratios are taken per CPU second.
 
 In the same run it times the anchors: a bare ``Track-v0`` loop and a bare ``RandomTrack-v0``
 loop (random actions, resets included, as ``bench/bench_sim.py``), Gymnasium's
@@ -84,10 +84,10 @@ TIMED = [
 ]
 
 
-CLOCK = time.thread_time
-"""The timers count this thread's CPU time, not wall time: on a machine loaded far beyond
-its cores a process waits for a core most of the time, at random points, and wall-clock
-buckets would measure that wait. (Training runs in one thread: sync envs, 1 torch thread.)"""
+CLOCK = time.perf_counter
+"""Wall time: a thread's CPU clock (time.thread_time) costs about 3 us a call here, against
+0.4 us, and the simulator makes six timed calls per env step. On a loaded machine the
+waits for a core fall at random, so they dilate every bucket alike: the shares hold."""
 
 
 @contextlib.contextmanager
@@ -95,6 +95,7 @@ def timers():
     """Exclusive CPU time per bucket: each wrapped call's time minus its wrapped callees'
     (the rays cast in a reset count as rays, not as reset)."""
     exclusive: dict[str, float] = defaultdict(float)
+    exclusive["timed calls"] = 0  # not a bucket: the count, for the timers' own cost
     stack: list[float] = []  # per open wrapped call: time spent in its wrapped callees
     saved = []
     for bucket, owner, name in TIMED:
@@ -106,6 +107,7 @@ def timers():
             if not stack and _bucket != "loop":  # outside the training loop (the collector's first reset)
                 return _fn(*a, **kw)
             stack.append(0.0)
+            exclusive["timed calls"] += 1
             t = CLOCK()
             try:
                 return _fn(*a, **kw)
@@ -144,7 +146,16 @@ def buckets(exclusive: dict[str, float], total: float) -> list[tuple[str, float]
 
 
 def loop_seconds(exclusive: dict[str, float]) -> float:
-    return sum(exclusive.values())
+    return sum(v for k, v in exclusive.items() if k != "timed calls")
+
+
+def clock_cost() -> float:
+    """Seconds per CLOCK() call, measured here and now."""
+    n = 100_000
+    t = time.perf_counter()
+    for _ in range(n):
+        CLOCK()
+    return (time.perf_counter() - t) / n
 
 
 def exclusive_from_cumulative(t: dict[str, float]) -> dict[str, float]:
@@ -186,7 +197,7 @@ def _cum(stats: pstats.Stats, file_end: str, name: str) -> float:
 
 
 def profile_pass(steps: int, seed: int, top: int) -> None:
-    prof = cProfile.Profile(CLOCK)  # CPU time, as the timed pass: waiting for a core is not a cost of any function
+    prof = cProfile.Profile()
     prof.enable()
     result, _ = train_once(steps, seed)
     prof.disable()
@@ -199,7 +210,7 @@ def profile_pass(steps: int, seed: int, top: int) -> None:
          "update: batch prep": _cum(st, "agents/algorithms/batched.py", "_rollout_batch"),
          "update: minibatch steps": _cum(st, "agents/algorithms/batched.py", "_minibatch_step")}
     total = _cum(st, "agents/train.py", "loop")
-    print_buckets("cProfile pass (CPU time; shares biased towards many-small-call Python code)", buckets(exclusive_from_cumulative(t), total), total, result.steps)
+    print_buckets("cProfile pass (wall time; shares biased towards many-small-call Python code)", buckets(exclusive_from_cumulative(t), total), total, result.steps)
     inner = {"backward": _cum(st, "torch/_tensor.py", "backward"), "Adam.step": _cum(st, "torch/optim/adam.py", "step"),
              "clip_grad_norm_": _cum(st, "torch/nn/utils/clip_grad.py", "clip_grad_norm_"),
              "actor.sample (policy call)": _cum(st, "agents/policies.py", "sample"),
@@ -312,7 +323,9 @@ def main(argv=None) -> int:
         result, cpu = train_once(args.steps, args.seed)
     wall = time.perf_counter() - wall
     total = loop_seconds(t)
-    print_buckets("Timed pass (no profiler; CPU time of the training loop)", buckets(t, total), total, result.steps)
+    print_buckets("Timed pass (no profiler; wall time of the training loop)", buckets(t, total), total, result.steps)
+    overhead = t["timed calls"] * 2 * clock_cost()
+    print(f"\n{t['timed calls']:,} timed calls: the timers' clock reads cost about {overhead:.2f} s = {overhead / total:.1%} of the loop")
     train_sps = result.steps / cpu
     print(f"\ntraining: {result.steps / wall:,.0f} steps/s wall, {train_sps:,.0f} steps per CPU-second ({load()})")
     for k, (_, cpu_sps) in anchors.items():
