@@ -42,15 +42,25 @@ def _act(obs, episode_start):
 
 
 def _rollout(seed: int, workers: int, steps: int = 60):
-    collector = RayCollector("CartPole-v1", None, 4, seed=seed, workers=workers)
+    """A rollout, what the collector describes, and a rollout during which worker 1 is killed."""
+    log, calls = [], []
+    collector = RayCollector("CartPole-v1", None, 4, seed=seed, workers=workers, log=log.append)
+
+    def act_and_kill(obs, start):
+        calls.append(1)
+        if len(calls) == 10:  # mid-rollout, after 9 steps
+            os.kill(collector.where()[1]["pid"], signal.SIGKILL)
+        return _act(obs, start)
+
     try:
-        return collector.collect(_act, steps), collector.describe()
+        rollout, described = collector.collect(_act, steps), collector.describe()
+        return rollout, described, (collector.collect(act_and_kill, steps), collector.describe(), log)
     finally:
         collector.close()
 
 
 def test_sub_envs_are_seeded_per_worker_and_step_as_local_envs(ray_session):
-    rollout, described = _rollout(seed=11, workers=2)
+    rollout, described, (after_kill, described_after, log) = _rollout(seed=11, workers=2)
     assert described == {"kind": "ray", "workers": 2, "envs_per_worker": [2, 2], "restarts": 0}
     assert len({tuple(o) for o in rollout.obs[0]}) == 4, "two sub-envs share a seed"
     assert rollout.dones.sum() >= 2, "the rollout should cross episode ends"
@@ -67,6 +77,11 @@ def test_sub_envs_are_seeded_per_worker_and_step_as_local_envs(ray_session):
                 assert (rollout.rewards[t, k], rollout.terminated[t, k], rollout.truncated[t, k]) == (r[0], te[0], tr[0])
                 np.testing.assert_array_equal(rollout.next_obs[t, k], info["final_obs"][0] if te[0] or tr[0] else obs[0])
             local.close()
+    # killed mid-rollout: the whole rollout is collected again, from sub-envs reset with the next recovery's seeds
+    assert described_after["restarts"] == 1 and after_kill.obs.shape == rollout.obs.shape
+    assert any("9 steps x 4 envs of it thrown away" in line for line in log), log
+    fresh = [gym.make("CartPole-v1").reset(seed=s)[0] for w in range(2) for s in sub_env_seeds(11, w, 2, recovery=1)]
+    np.testing.assert_array_equal(after_kill.obs[0], np.array(fresh))
     assert sub_env_seeds(11, 0, 4) != sub_env_seeds(11, 0, 2) + sub_env_seeds(11, 1, 2), "one worker: other seeds"
     assert sub_env_seeds(11, 0, 2, recovery=1) != sub_env_seeds(11, 0, 2), "a recovery: fresh seeds"
 
