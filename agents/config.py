@@ -40,7 +40,7 @@ class CommonConfig:
     algo: ClassVar[str] = ""
 
     num_envs: int = _f(1, "Number of parallel environments (a Gymnasium vector env).")
-    vectorization: str = _f("sync", "Vector env kind: 'sync' (one process) or 'async' (one process per env).", ("sync", "async"))
+    vectorization: str = _f("sync", "Vector env kind: 'sync' (one process), 'async' (one process per env) or 'auto' (the env id's own batched vector env where it registers a same-step one, e.g. drivesim/MultiCar-v0: num_envs cars of one world feeding one shared policy; else 'sync').", ("sync", "async", "auto"))
     gamma: float = _f(0.99, "Discount factor.")
     hidden_sizes: tuple[int, ...] = _f((64, 64), "Hidden layer widths of the actor and of the critic (separate networks).")
     activation: str = _f("tanh", "Hidden activation.", ("tanh", "relu"))

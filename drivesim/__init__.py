@@ -38,8 +38,17 @@ __all__ = [
     "check_env_kwargs",
     "fixed_track_env",
     "is_drivesim_env",
+    "parallel_env",
 ]
 
 __version__ = "0.1.0"
+
+
+def parallel_env(num_cars: int = 2, **env_kwargs):
+    """``num_cars`` controllable cars on one track, as a PettingZoo ``ParallelEnv`` (needs the
+    ``multi`` extra); ``env_kwargs`` are ``drivesim/Track-v0``'s. See :mod:`drivesim.multi`."""
+    from .multi import parallel_env as make
+
+    return make(num_cars, **env_kwargs)
 
 register_envs()

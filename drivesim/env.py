@@ -40,6 +40,7 @@ from .progress import Progress
 from .randomize import track_key
 from .sensors import HIT_CAR, RaySensor
 from .tracks import Track, generate_track
+from .traffic import parse_traffic
 from .world import CONTACT_KINDS, WALL_RADIUS, World, resolve_track, resolve_traffic
 
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
@@ -131,12 +132,7 @@ class DriveEnv(gym.Env):
         self.substeps = int(round(cfg.physics_hz / cfg.policy_hz))
         self.dt = 1.0 / cfg.physics_hz
         self.step_dt = self.substeps * self.dt
-        n = cfg.num_rays
-        low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else []))
-        low = low.astype(np.float32)
-        high = np.ones(len(low), dtype=np.float32)
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.observation_space, self.action_space = drive_spaces(cfg)
         self._renderer = None
         self.world: World | None = None
         self.track: Track | None = None
@@ -185,13 +181,30 @@ class DriveEnv(gym.Env):
                                 nearest_space=self.space)
         self.progress = Progress(self.track)
         cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)
+        self._make_fleet(cars)
+        self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees
+
+    def _make_fleet(self, cars: list) -> None:
+        """The traffic layer for ``cars`` (``self.fleet``; None without traffic)."""
         self.fleet = None
+        self.__dict__.pop("actor_states", None)
         if cars:
             from .fleet import Fleet  # numba (its import costs ~1 s): only with traffic
 
             self.fleet = Fleet(self.space, self.track, cars, self.car_params, self.car.friction)
             self.actor_states = self._actor_states  # moving actors for scenarios' metrics and report
-        self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees
+
+    def _set_traffic(self, tables: list[dict[str, Any]]) -> None:
+        """Replace the traffic (the settings' or the track file's) with ``tables``, drawn by
+        ``randomize`` (spread clear of the start and of each other)."""
+        old = self.fleet
+        if old is not None:
+            for body, shape in zip(old.bodies, old.shapes):
+                if body.space is self.space:
+                    self.space.remove(body, shape)
+        p = self.car_params
+        self._make_fleet(parse_traffic(tables, self.track, "randomize.traffic", car_length=p.length,
+                                       car_width=p.width, start_pose=self.track.start_pose))
 
     def _place_cars(self) -> tuple[float, float, float]:
         """Put the cars at their start poses (the controlled car's perturbed by ``start_noise``,
@@ -223,10 +236,12 @@ class DriveEnv(gym.Env):
             return
         base = self._base_track
         key = int(self.np_random.integers(0, 2**63))
-        drawn = spec.draw(np.random.default_rng([key, track_key(base.name)]), base, traffic=False)  # no traffic cars yet
+        drawn = spec.draw(np.random.default_rng([key, track_key(base.name)]), base)
         track = drawn.track.with_obstacles(drawn.obstacle_objects()) if drawn.obstacles else drawn.track
         if track is not self.track:
             self._build_world(track, randomised=True)
+        if drawn.traffic is not None:
+            self._set_traffic(drawn.traffic)
         if drawn.friction is not None:
             self.car.set_friction(drawn.friction)
         if drawn.sensor_noise is not None:
@@ -372,20 +387,7 @@ class DriveEnv(gym.Env):
                     details[:, dropped] = 0.0
             rays = arr.tolist()
         self.last_rays = rays
-        car = self.car
-        p = car.p
-        rel = (ang - self.progress.track_heading + math.pi) % (2 * math.pi) - math.pi
-        v = speed / p.max_speed
-        v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
-        st = car.steer / p.max_steer
-        st = -1.0 if st < -1.0 else (1.0 if st > 1.0 else st)
-        h = rel / math.pi
-        h = -1.0 if h < -1.0 else (1.0 if h > 1.0 else h)
-        rays.append(v)
-        rays.append(st)
-        rays.append(h)
-        obs = np.array(rays, dtype=np.float32)
-        del rays[-3:]
+        obs = car_observation(rays, speed, self.car.steer, ang - self.progress.track_heading, self.car.p)
         if cfg.ray_hit_info:
             obs = np.concatenate([obs, details.ravel().astype(np.float32)])
         if clearance is None:
@@ -417,25 +419,7 @@ class DriveEnv(gym.Env):
         return details
 
     def _clearance(self, x: float, y: float, ang: float) -> float:
-        """Approximate distance from the car's outline to the nearest wall or obstacle, up to
-        ``_clear_max``: the nearest point's distance from the centre minus the car's half-extent
-        towards it."""
-        lim = self._clear_max
-        d, px, py = self.sensor.nearest(x, y, lim)
-        if d >= lim:
-            return lim
-        p = self.car.p
-        ux, uy = px - x, py - y
-        nrm = math.sqrt(ux * ux + uy * uy)
-        if nrm > 1e-9:
-            c = math.cos(ang)
-            s = math.sin(ang)
-            ul = (ux * c + uy * s) / nrm
-            ut = (-ux * s + uy * c) / nrm
-            hsupport = (ul if ul > 0 else -ul) * p.length * 0.5 + (ut if ut > 0 else -ut) * p.width * 0.5
-        else:
-            hsupport = 0.0
-        return d - hsupport if d > hsupport else 0.0
+        return outline_clearance(self.sensor, self.car.p, x, y, ang, self._clear_max)
 
     def _info(self, speed: float, clearance: float) -> dict[str, Any]:
         progress = self.progress
@@ -512,6 +496,53 @@ class ActionError(ValueError):
     def __init__(self, action: Any, problem: str):
         self.action = action
         super().__init__(f"drivesim: action must be {problem}, got {action!r}")
+
+
+def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
+    """The observation and action spaces of a car with ``cfg``'s rays (the tables in :class:`DriveEnv`)."""
+    n = cfg.num_rays
+    low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else []))
+    low = low.astype(np.float32)
+    high = np.ones(len(low), dtype=np.float32)
+    return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+
+def car_observation(rays: list[float], speed: float, steer: float, rel_heading: float, p: CarParams) -> np.ndarray:
+    """A car's observation: its rays (fractions of the range), then its speed, steering angle
+    and heading relative to the track (``rel_heading``, rad, any turn), each scaled to [-1, 1]."""
+    rel = (rel_heading + math.pi) % (2 * math.pi) - math.pi
+    v = speed / p.max_speed
+    v = -1.0 if v < -1.0 else (1.0 if v > 1.0 else v)
+    st = steer / p.max_steer
+    st = -1.0 if st < -1.0 else (1.0 if st > 1.0 else st)
+    h = rel / math.pi
+    h = -1.0 if h < -1.0 else (1.0 if h > 1.0 else h)
+    rays.append(v)
+    rays.append(st)
+    rays.append(h)
+    obs = np.array(rays, dtype=np.float32)
+    del rays[-3:]
+    return obs
+
+
+def outline_clearance(sensor: RaySensor, p: CarParams, x: float, y: float, ang: float, lim: float) -> float:
+    """Approximate distance from the outline of a car at ``(x, y, ang)`` to the nearest wall or
+    obstacle, up to ``lim``: the nearest point's distance from the centre minus the car's
+    half-extent towards it."""
+    d, px, py = sensor.nearest(x, y, lim)
+    if d >= lim:
+        return lim
+    ux, uy = px - x, py - y
+    nrm = math.sqrt(ux * ux + uy * uy)
+    if nrm > 1e-9:
+        c = math.cos(ang)
+        s = math.sin(ang)
+        ul = (ux * c + uy * s) / nrm
+        ut = (-ux * s + uy * c) / nrm
+        hsupport = (ul if ul > 0 else -ul) * p.length * 0.5 + (ut if ut > 0 else -ut) * p.width * 0.5
+    else:
+        hsupport = 0.0
+    return d - hsupport if d > hsupport else 0.0
 
 
 def _check_action(action) -> tuple[float, float]:

@@ -256,10 +256,15 @@ class Fleet:
 
     # -- sensing -----------------------------------------------------------------------------
     def cast_rays(self, x: float, y: float, heading: float, dirs: np.ndarray, ray_range: float, frac: np.ndarray,
-                  hit: np.ndarray) -> None:
+                  hit: np.ndarray, unseen: np.ndarray | None = None) -> None:
         """Lower each ray's reading ``frac`` (fractions of ``ray_range``, walls already in)
-        where a car is nearer; ``hit[k]`` gets the car's index there."""
-        K.rays_vs_boxes(x, y, heading, dirs, ray_range, self.kin, self._dims, frac, hit)
+        where a car is nearer; ``hit[k]`` gets the car's index there. ``unseen``: a mask of
+        cars the rays pass through (a controlled car's own body, cars off the track)."""
+        kin = self.kin
+        if unseen is not None:
+            kin = kin.copy()
+            kin[unseen, K.Q_X] = np.inf  # beyond any ray's reach
+        K.rays_vs_boxes(x, y, heading, dirs, ray_range, kin, self._dims, frac, hit)
 
     def nearest(self, x: float, y: float, angle: float, vx: float, vy: float) -> tuple[int, float, float]:
         """The car nearest to a car-sized box at ``(x, y, angle)`` moving at ``(vx, vy)``:

@@ -33,9 +33,9 @@ The presets, and the real conditions they stand for:
 | `action_delay`    | 0 - 1 steps   | 0 - 2 steps    | drive-by-wire steering and throttle answer in ~20-100 ms (0-100 ms here); the 150 ms of the `delayed-actuation` scenarios is beyond what the reference driver handles at speed |
 | `obstacles`       | 0 - 2         | 0 - 5          | debris, a cone or a lost load on the road |
 | `obstacle_size`   | 0.5 - 1.0 m   | 0.5 - 2.0 m    | a traffic cone or tyre (0.5 m) to a fallen pallet or crate (2 m) |
-| `traffic`         | 0 - 2 cars    | 0 - 8 cars     | an empty road to moderate traffic |
-| `traffic_speed`   | 10 - 15 m/s   | 5 - 20 m/s     | 36-54 km/h, a town road; full adds crawling cars and 72 km/h ones |
-| `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; a broken-down car now and then |
+| `traffic`         | 0 - 2 cars    | 0 - 5 cars     | an empty road to light traffic; with more cars on a 6-8 m road the traffic queues behind a slow car and a lap no longer fits in 2000 steps |
+| `traffic_speed`   | 10 - 15 m/s   | 8 - 20 m/s     | the cars' desired speeds: 36-54 km/h, a town road; full 29-72 km/h |
+| `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; now and then a car broken down on the shoulder |
 
 Reproducibility: at each reset the env takes one draw from ``self.np_random`` and seeds a
 fresh generator with it and the track's name (``numpy.random.default_rng([draw,
@@ -46,8 +46,12 @@ function of SEED and the reset seed: every driver evaluated with the same episod
 the same conditions on the same held-out track, and different tracks get different ones.
 ``info["randomization"]`` reports what was drawn (``{}`` with ``"none"``).
 
-The traffic keys are checked already; an env draws traffic only once it has traffic cars to
-place (drawn last, so that adding them leaves every other draw as it is).
+Traffic cars (see :mod:`drivesim.traffic`) replace the track's own traffic for the episode;
+they are spread round the track clear of the start, in the middle half of the road, and a
+``stopped`` car stands on the shoulder. The traffic model does not steer round boxes, so when
+a table randomises both obstacles and traffic, each episode draws one of the two (even odds):
+with both, traffic queued behind the boxes and the reference driver lapped 20-45 % of the
+held-out tracks cleanly; with one or the other it laps them (see the README).
 """
 
 from __future__ import annotations
@@ -84,7 +88,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "full": {
         "width_scale": (0.6, 1.0), "friction": (0.3, 1.0), "sensor_noise": (0.0, 0.5),
         "sensor_dropout": (0.0, 0.1), "action_delay": (0, 2), "obstacles": (0, 5), "obstacle_size": (0.5, 2.0),
-        "traffic": (0, 8), "traffic_speed": (5.0, 20.0),
+        "traffic": (0, 5), "traffic_speed": (8.0, 20.0),
         "traffic_behaviour": {"calm": 6.0, "aggressive": 3.0, "stopped": 1.0},
     },
 }
@@ -240,11 +244,14 @@ class Randomization:
             out.sensor_dropout = float(rng.uniform(*self.sensor_dropout))
         if self.action_delay is not None:
             out.action_delay = int(rng.integers(self.action_delay[0], self.action_delay[1] + 1))
-        if self.obstacles is not None:
+        traffic = traffic and self.traffic is not None
+        # the traffic model does not steer round boxes: an episode has obstacles or traffic
+        hazard = ("traffic" if rng.random() < 0.5 else "obstacles") if traffic and self.obstacles is not None else None
+        if self.obstacles is not None and hazard != "traffic":
             out.obstacles = _place_obstacles(rng, out.track, int(rng.integers(self.obstacles[0], self.obstacles[1] + 1)),
                                              self.obstacle_size)
-        if traffic and self.traffic is not None:
-            out.traffic = self._draw_traffic(rng, out.track, [o["s"] for o in out.obstacles])
+        if traffic:
+            out.traffic = [] if hazard == "obstacles" else self._draw_traffic(rng, out.track, [])
         return out
 
     def _draw_traffic(self, rng: np.random.Generator, track: Track, taken: list[float]) -> list[dict[str, Any]]:
@@ -256,9 +263,14 @@ class Randomization:
         room = max(0.0, track.half_width - 2.5) / 2  # lateral offsets stay in the middle half of the road
         cars = []
         for s in _spread(rng, track, count, taken):
-            cars.append({"s": round(s, 3), "offset": round(float(rng.uniform(-room, room)), 3),
-                         "speed": round(float(rng.uniform(*speed)), 3),
-                         "behaviour": names[int(rng.choice(len(names), p=weights))]})
+            car = {"s": round(s, 3), "offset": round(float(rng.uniform(-room, room)), 3)}
+            cruise = round(float(rng.uniform(*speed)), 3)
+            car["behaviour"] = names[int(rng.choice(len(names), p=weights))]
+            if car["behaviour"] == "stopped":  # broken down on the shoulder, its preset's speed 0
+                car["offset"] = round(math.copysign(max(0.0, track.half_width - 1.25), car["offset"]), 3)
+            else:
+                car["desired_speed"] = cruise
+            cars.append(car)
         return cars
 
 

@@ -1,7 +1,9 @@
 """drivesim's Gymnasium ids, and the questions other packages ask about an env id.
 
-- :func:`register_envs` registers ``drivesim/Track-v0`` and ``drivesim/RandomTrack-v0``
-  (``import drivesim`` does it);
+- :func:`register_envs` registers ``drivesim/Track-v0``, ``drivesim/RandomTrack-v0`` and
+  ``drivesim/MultiCar-v0`` (``import drivesim`` does it): the last is several cars of one world
+  as a vector env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``, see
+  :mod:`drivesim.multi_vector`), and ``gymnasium.make`` of it one car alone (``Track-v0``);
 - :func:`env_class` / :func:`is_drivesim_env`: is an id (``drivesim/...`` or
   ``drivesim:drivesim/...``) a drivesim env, and which class;
 - :func:`check_env_kwargs`: validate ``gymnasium.make``'s keyword arguments for an id as the
@@ -20,18 +22,22 @@ from gymnasium.envs.registration import load_env_creator, register, registry
 
 from .config import EnvConfig
 
-__all__ = ["TRACK_ID", "RANDOM_TRACK_ID", "register_envs", "env_class", "is_drivesim_env", "check_env_kwargs",
+__all__ = ["TRACK_ID", "RANDOM_TRACK_ID", "MULTI_CAR_ID", "register_envs", "env_class", "is_drivesim_env", "check_env_kwargs",
            "fixed_track_env"]
 
 TRACK_ID = "drivesim/Track-v0"
 RANDOM_TRACK_ID = "drivesim/RandomTrack-v0"
-ENTRY_POINTS = {TRACK_ID: "drivesim.env:DriveEnv", RANDOM_TRACK_ID: "drivesim.env:RandomTrackEnv"}
+MULTI_CAR_ID = "drivesim/MultiCar-v0"
+ENTRY_POINTS = {TRACK_ID: "drivesim.env:DriveEnv", RANDOM_TRACK_ID: "drivesim.env:RandomTrackEnv",
+                MULTI_CAR_ID: "drivesim.env:DriveEnv"}
+VECTOR_ENTRY_POINTS = {MULTI_CAR_ID: "drivesim.multi_vector:MultiCarVectorEnv"}
 
 
 def register_envs() -> None:
     for env_id, entry_point in ENTRY_POINTS.items():
         if env_id not in registry:
-            register(id=env_id, entry_point=entry_point, disable_env_checker=False)
+            register(id=env_id, entry_point=entry_point, vector_entry_point=VECTOR_ENTRY_POINTS.get(env_id),
+                     disable_env_checker=False)
 
 
 def _spec(env_id: str):

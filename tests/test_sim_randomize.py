@@ -116,7 +116,8 @@ def test_same_draws_and_trajectory_in_another_process():
 
 
 def test_info_reports_what_was_drawn_and_the_env_uses_it():
-    env = gym.make("drivesim/RandomTrack-v0", randomize={"base": "full", "obstacles": [3, 5], "action_delay": 2})
+    table = {k: PRESETS["full"][k] for k in ("width_scale", "friction", "sensor_noise", "sensor_dropout")}
+    env = gym.make("drivesim/RandomTrack-v0", randomize={**table, "obstacles": [3, 5], "action_delay": 2})
     lows = {k: v[0] for k, v in PRESETS["full"].items() if isinstance(v, tuple)}
     highs = {k: v[1] for k, v in PRESETS["full"].items() if isinstance(v, tuple)}
     for seed in range(4):
@@ -189,3 +190,36 @@ def test_scenario_files_take_randomize_and_name_a_bad_key(tmp_path):
     with pytest.raises(ScenarioError) as err:
         load_scenario(bad)
     assert err.value.field == "env.randomize" and "fricton" in str(err.value)
+
+
+def test_randomised_traffic_is_placed_reported_and_driven():
+    table = {"traffic": [3, 3], "traffic_speed": [12.0, 12.0], "traffic_behaviour": {"calm": 1.0}}
+    env = gym.make("drivesim/RandomTrack-v0", randomize=table)
+    _, info = env.reset(seed=2)
+    cars = info["randomization"]["traffic"]
+    fleet = env.unwrapped.fleet
+    assert len(cars) == 3 and fleet.n == 3
+    assert all(c["behaviour"] == "calm" and c["desired_speed"] == 12.0 for c in cars)
+    np.testing.assert_allclose(sorted(fleet.s), sorted(c["s"] for c in cars), atol=0.5)
+    assert _draws("drivesim/RandomTrack-v0", 3, randomize=table)[0]["traffic"] != cars
+    with pytest.raises(ValueError, match="traffic"):
+        gym.make("drivesim/Track-v0", traffic=2, randomize=table)
+
+
+def test_a_stopped_car_stands_on_the_shoulder():
+    env = gym.make("drivesim/Track-v0", track="oval", randomize={"traffic": 2, "traffic_behaviour": "stopped"})
+    _, info = env.reset(seed=0)
+    half = env.unwrapped.track.half_width
+    assert [abs(c["offset"]) for c in info["randomization"]["traffic"]] == [pytest.approx(half - 1.25)] * 2
+    assert all("desired_speed" not in c for c in info["randomization"]["traffic"])
+
+
+def test_an_episode_has_obstacles_or_traffic_not_both():
+    env = gym.make("drivesim/RandomTrack-v0", randomize={"base": "full", "obstacles": [2, 3], "traffic": [2, 3]})
+    kinds = set()
+    for seed in range(8):
+        drawn = env.reset(seed=seed)[1]["randomization"]
+        assert not (drawn["obstacles"] and drawn["traffic"])
+        kinds.add("obstacles" if drawn["obstacles"] else "traffic")
+        assert (env.unwrapped.fleet is None) == (not drawn["traffic"])
+    assert kinds == {"obstacles", "traffic"}
