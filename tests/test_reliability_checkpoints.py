@@ -8,19 +8,8 @@ import sys
 import pytest
 import torch
 
+from cli_run import TINY, run
 from drivesim_cli import main
-
-TINY = ["--no-progress", "--no-tensorboard", "--set", "n_steps=32", "--set", "batch_size=32", "--set", "n_epochs=1",
-        "--set", "num_envs=2"]
-
-
-def run(capsys, *argv):
-    try:
-        code = main(list(argv))
-    except SystemExit as exit_:  # argparse's errors (exit status 2)
-        code = exit_.code
-    out = capsys.readouterr()
-    return code, out.out, out.err
 
 
 @pytest.fixture(scope="module")
