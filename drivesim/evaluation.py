@@ -21,12 +21,13 @@ evaluated alike.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Iterable, Sequence
 
 import gymnasium as gym
 import numpy as np
 
+from .conditions import breakdown, breakdown_table, episode_conditions
 from .registration import fixed_track_env, is_drivesim_env
 
 Policy = Callable[[np.ndarray], Any]
@@ -39,6 +40,19 @@ HELDOUT_SEED_START = 1_000_000
 TEST_SEED_START = 2_000_000
 
 
+def randomized_settings(env_kwargs: dict[str, Any], randomize: Any) -> dict[str, Any]:
+    """``env_kwargs`` with ``randomize=`` (a preset name or a table, checked: a bad one is an
+    :class:`~drivesim.config.EnvConfigError`) in place of theirs; ``"none"`` removes it (the
+    plain world). For evaluating one set of held-out tracks plain and randomised."""
+    from .randomize import Randomization
+
+    spec = Randomization.parse(randomize)
+    settings = {k: v for k, v in env_kwargs.items() if k != "randomize"}
+    if spec.active:
+        settings["randomize"] = randomize
+    return settings
+
+
 def heldout_tracks(count: int, start: int = HELDOUT_SEED_START) -> list[str]:
     """``count`` generated tracks that ``RandomTrack-v0`` (default seed range) never trains on."""
     if count < 1:
@@ -48,7 +62,8 @@ def heldout_tracks(count: int, start: int = HELDOUT_SEED_START) -> list[str]:
 
 @dataclass
 class LapTrial:
-    """What one lap trial measured. ``lap_time`` is ``nan`` when no lap was completed."""
+    """What one lap trial measured. ``lap_time`` is ``nan`` when no lap was completed;
+    ``conditions`` what it was driven in (:func:`drivesim.conditions.episode_conditions`)."""
 
     track: str
     seed: int
@@ -58,6 +73,7 @@ class LapTrial:
     lap_progress: float
     episode_return: float
     steps: int
+    conditions: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -67,7 +83,8 @@ class LapTrial:
 
 @dataclass
 class Episode:
-    """One driven episode as ``drivesim eval`` reports it."""
+    """One driven episode as ``drivesim eval`` reports it, with the ``conditions`` it was
+    driven in (:func:`drivesim.conditions.episode_conditions`)."""
 
     track: str
     seed: int
@@ -78,6 +95,7 @@ class Episode:
     collisions: int
     terminated: bool
     truncated: bool
+    conditions: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -89,6 +107,7 @@ def drive(env: gym.Env, policy: Policy, seed: int = 0, until_first_lap: bool = F
     """Drive ``env`` (a drivesim env, possibly wrapped) with ``policy`` until the episode ends
     (or, with ``until_first_lap``, the first lap is complete). Returns the episode and the last info."""
     obs, info = env.reset(seed=seed)
+    conditions = episode_conditions(env, info)
     if hasattr(policy, "reset"):
         policy.reset()
     total, steps = 0.0, 0
@@ -101,7 +120,7 @@ def drive(env: gym.Env, policy: Policy, seed: int = 0, until_first_lap: bool = F
             break
     episode = Episode(track=str(info["track"]), seed=seed, episode_return=total, steps=steps, laps=int(info["laps"]),
                       lap_times=[float(t) for t in info["lap_times"]], collisions=int(info["collisions"]),
-                      terminated=bool(terminated), truncated=bool(truncated))
+                      terminated=bool(terminated), truncated=bool(truncated), conditions=conditions)
     return episode, info
 
 
@@ -118,6 +137,7 @@ def lap_trial(env: gym.Env, policy: Policy, seed: int = 0) -> LapTrial:
         lap_progress=1.0 if lap_done else float(info["lap_progress"]),
         episode_return=ep.episode_return,
         steps=ep.steps,
+        conditions=ep.conditions,
     )
 
 
@@ -164,9 +184,10 @@ def relative_lap_times(results: Sequence[LapTrial], reference: Sequence[LapTrial
 
 
 def evaluation_table(agent_trials, reference_trials, agent_name: str = "trained agent") -> tuple[str, dict[str, Any]]:
-    """A Markdown table of the agent against the reference driver on the same tracks, and
-    the same as a JSON-ready dict."""
+    """A Markdown table of the agent against the reference driver on the same tracks, broken
+    down by condition (:func:`drivesim.conditions.breakdown`), and the same as a JSON-ready dict."""
     a, r = summary(agent_trials), summary(reference_trials)
+    rows = breakdown(agent_trials, reference_trials)
     rel = relative_lap_times(agent_trials, reference_trials)
     fmt = lambda v, spec: "-" if isinstance(v, float) and math.isnan(v) else format(v, spec)  # noqa: E731
     lines = [
@@ -178,13 +199,16 @@ def evaluation_table(agent_trials, reference_trials, agent_name: str = "trained 
         "Lap time relative to the reference driver, on tracks both lapped: "
         + (f"mean {sum(rel) / len(rel):.3f}, worst {max(rel):.3f} ({len(rel)} tracks)" if rel else "no track lapped by both"),
         "",
+        "By condition (`drivesim.conditions`: the bands of what each track was driven in, as drawn at its reset):",
+        "",
+        breakdown_table(agent_trials, reference_trials, rows=rows),
         "| track | agent | agent lap (s) | reference lap (s) |",
         "|---|---|---|---|",
     ]
     for ta, tr in zip(agent_trials, reference_trials):
         verdict = "clean lap" if ta.completed else (f"collision at {ta.lap_progress:.0%}" if ta.collisions else f"{ta.lap_progress:.0%} of a lap")
         lines.append(f"| {ta.track} | {verdict} | {fmt(ta.lap_time, '.2f')} | {fmt(tr.lap_time, '.2f')} |")
-    data = {"agent": a, "reference": r, "relative_lap_times": rel,
+    data = {"agent": a, "reference": r, "relative_lap_times": rel, "breakdown": rows,
             "tracks": [{"agent": ta.to_dict(), "reference": tr.to_dict()} for ta, tr in zip(agent_trials, reference_trials)]}
     return "\n".join(lines) + "\n", nan_to_none(data)
 

@@ -5,7 +5,8 @@ it on held-out tracks as it learns, then writes into ``--out``:
 
     run/              the training run (checkpoint.pt, best.pt, episodes.csv, heldout.csv, tb/)
     learning_curve.png
-    evaluation.md     the best checkpoint against the reference driver on held-out tracks
+    evaluation.md     the best checkpoint against the reference driver on held-out test tracks, plain
+                      and randomised (``--eval-randomize``), broken down by condition
     evaluation.json
     lap.mp4           the trained car driving a lap of the oval (H.264)
 
@@ -46,6 +47,11 @@ def add_quickstart_parser(sub) -> None:
     p.add_argument("--heldout", type=int, default=20, metavar="N", help="held-out tracks for evaluation (default 20)")
     p.add_argument("--eval-every", type=int, default=100_000, metavar="STEPS",
                    help="held-out evaluation period in env steps (default 100,000)")
+    from drivesim.randomize import PRESETS
+
+    p.add_argument("--eval-randomize", default="full", choices=tuple(PRESETS),
+                   help="also evaluate on the test tracks with this randomize= preset, broken down by condition "
+                        "('none': only the plain tracks; default full)")
     p.add_argument("--video-track", default="oval", help="track of the rendered lap (default oval)")
     p.add_argument("--no-video", action="store_true", help="skip the mp4")
     p.set_defaults(func=run)
@@ -81,7 +87,7 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
     """Train, plot, evaluate and render into ``stage``; texts name the final paths in ``out``."""
     import agents
     from drivesim import ReferenceDriver
-    from drivesim.evaluation import TEST_SEED_START, evaluation_table, heldout_tracks, lap_trials
+    from drivesim.evaluation import TEST_SEED_START, evaluation_table, heldout_tracks, lap_trials, randomized_settings
     from drivesim.plots import plot_learning_curve
 
     from drivesim_cli.driving import HeldoutEvaluator
@@ -116,13 +122,25 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
     policy = agents.load_policy(checkpoint)
     mine = lap_trials(lambda env: policy, test_tracks)
     ref = lap_trials(lambda env: ReferenceDriver(env), test_tracks)
-    table, data = evaluation_table(mine, ref, agent_name=f"{args.algo} ({checkpoint.name})")
+    agent_name = f"{args.algo} ({checkpoint.name})"
+    table, data = evaluation_table(mine, ref, agent_name=agent_name)
     header = (f"# Evaluation of {final_checkpoint}\n\nTrained {result.steps:,} env steps in {result.train_seconds:.0f} s "
               f"on {args.env} (seed {args.seed}); best checkpoint picked on held-out tracks {tracks[0]} to "
               f"{tracks[-1]}; evaluated on test tracks {test_tracks[0]} to {test_tracks[-1]}, seen by neither.\n\n")
+    report = {"checkpoint": str(final_checkpoint), "steps": result.steps, "train_seconds": result.train_seconds, **data}
+    if args.eval_randomize != "none":  # the same tracks in a randomised world: where does it fail?
+        echo(f"      and on the same tracks with randomize={args.eval_randomize!r}")
+        spec = args.eval_randomize
+        world = randomized_settings({}, spec)
+        table_r, data_r = evaluation_table(lap_trials(lambda env: policy, test_tracks, **world),
+                                           lap_trials(lambda env: ReferenceDriver(env), test_tracks, **world),
+                                           agent_name=agent_name)
+        table += (f"\n## The same test tracks with `randomize=\"{spec}\"`\n\nGrip, sensor noise and dropout, actuator "
+                  "delay, road width, obstacles and traffic drawn at each track's reset (`drivesim.randomize`), the same "
+                  "draws for both drivers.\n\n" + table_r)
+        report["randomized"] = {"randomize": spec, **data_r}
     (stage / "evaluation.md").write_text(header + table)
-    (stage / "evaluation.json").write_text(json.dumps({"checkpoint": str(final_checkpoint), "steps": result.steps,
-                                                       "train_seconds": result.train_seconds, **data}, indent=2))
+    (stage / "evaluation.json").write_text(json.dumps(report, indent=2))
     outputs = ["run", "learning_curve.png", "evaluation.md", "evaluation.json"]
     if not args.no_video:
         _render_lap(policy, args.video_track, stage / "lap.mp4", echo)

@@ -135,6 +135,13 @@ class RaySession:
         chunks = _chunks(list(seeds), self.cpus)
         return [ep for part in self.map(_drive_task, [(ref, env_id, env_kwargs, c) for c in chunks]) for ep in part]
 
+    def drive_jobs(self, policy, jobs: Sequence[tuple[str, dict[str, Any], int]]) -> list:
+        """One `drivesim.evaluation.drive` episode per (env id, settings, seed) job (e.g. one
+        held-out track each), spread over Ray tasks (same order)."""
+        ref = self.ray.put(policy)
+        chunks = _chunks(list(jobs), self.cpus)
+        return [ep for part in self.map(_drive_jobs_task, [(ref, c) for c in chunks]) for ep in part]
+
     def evaluate(self, policy, episodes: int, seed: int, env_id: str | None, env_kwargs: dict | None):
         """`agents.evaluate` with the episodes spread over Ray tasks: episode i is still reset
         with seed + i, so the returns are the local ones."""
@@ -170,6 +177,10 @@ def _drive_task(policy, env_id: str, env_kwargs: dict[str, Any], seeds: list[int
         return [drive(env, policy, seed=s)[0] for s in seeds]
     finally:
         env.close()
+
+
+def _drive_jobs_task(policy, jobs: list[tuple[str, dict[str, Any], int]]) -> list:
+    return [ep for env_id, kwargs, seed in jobs for ep in _drive_task(policy, env_id, kwargs, [seed])]
 
 
 def _evaluate_task(policy, episodes: int, seed: int, env_id: str | None, env_kwargs: dict | None):

@@ -261,16 +261,31 @@ def add_eval_parser(sub) -> None:
     p.add_argument("--checkpoint", required=True, help="checkpoint.pt, its run directory, or 'pretrained' (the shipped driver)")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--env", help="evaluate on this env id instead of the checkpoint's (spaces must match)")
-    p.add_argument("--track", metavar="NAME|FILE", help="drivesim envs: drive this track (built-in name, .toml file or random:SEED)")
-    p.add_argument("--env-kwargs", help="JSON object of keyword arguments for gymnasium.make (default: the checkpoint's)")
-    p.add_argument("--seed", type=seed_type, default=1_000_000, help="episode i is reset with seed + i (>= 0)")
+    tracks = p.add_mutually_exclusive_group()
+    tracks.add_argument("--track", metavar="NAME|FILE", help="drivesim envs: drive this track (built-in name, .toml file or random:SEED)")
+    tracks.add_argument("--track-set", choices=TRACK_SETS,
+                        help="drivesim envs: episode i drives the generated held-out track random:(S + i), S = 2,000,000 "
+                             "for 'test' (used neither in training nor to pick best.pt) or 1,000,000 for 'validation' "
+                             "(the tracks of train --heldout); every track is reset with --seed, so every driver meets "
+                             "the same randomize= draws on it")
+    p.add_argument("--env-kwargs", help="JSON object of keyword arguments for gymnasium.make (default: the checkpoint's), "
+                                        "e.g. '{\"randomize\": \"full\"}'")
+    p.add_argument("--seed", type=seed_type, default=None,
+                   help="episode i is reset with seed + i (>= 0; default 1,000,000); with --track-set every track is "
+                        "reset with seed (default 0, as the quickstart's and bench/'s lap trials)")
     p.add_argument("--json", help="also write the returns and their statistics to this JSON file")
     add_ray_arguments(p, workers_help="with --ray: episodes run as Ray tasks, at most N at a time (default: the cluster's CPUs)")
     p.set_defaults(func=run_eval)
 
 
+#: --track-set names: drivesim.evaluation's TEST_SEED_START and HELDOUT_SEED_START tracks
+TRACK_SETS = ("test", "validation")
+
+
 def run_eval(args) -> int:
     register_envs()
+    if args.seed is None:
+        args.seed = 0 if args.track_set else 1_000_000
     if args.episodes <= 0:
         raise CLIError("--episodes must be positive")
     check_workers(args)
@@ -300,10 +315,15 @@ def _run_eval(args, ray_session) -> int:
     from drivesim import is_drivesim_env
 
     if is_drivesim_env(env_id):
+        from drivesim.registration import env_class
+
+        if env_class(env_id).random_track and not (args.track or args.track_set):
+            print(f"drivesim eval: {env_id} draws its tracks from its training seed range; --track-set test drives "
+                  "held-out ones", file=sys.stderr)
         env_id, env_kwargs, episodes = _drive_episodes(policy, env_id, env_kwargs, args, ray_session)
         returns = np.array([ep.episode_return for ep in episodes])
-    elif args.track:
-        raise CLIError(f"--track applies to drivesim envs only, not {env_id!r}")
+    elif args.track or args.track_set:
+        raise CLIError(f"--track and --track-set apply to drivesim envs only, not {env_id!r}")
     else:
         try:
             if ray_session is not None:
@@ -323,8 +343,13 @@ def _run_eval(args, ray_session) -> int:
         first_laps = [ep.lap_times[0] for ep in episodes if ep.lap_times]
         lap_text = f", mean first lap {np.mean(first_laps):.2f} s" if first_laps else ""
         print(f"laps per episode {laps.mean():.2f}; {len(clean)}/{len(episodes)} episodes lapped without a collision{lap_text}")
+        from drivesim.conditions import breakdown, breakdown_table
+        from drivesim.evaluation import nan_to_none
+
+        rows = breakdown(episodes)
+        print("\nby condition (a clean lap: at least one lap and no collision in the episode):\n" + breakdown_table(episodes, rows=rows))
         report.update(env_kwargs=env_kwargs, mean_laps=float(laps.mean()), clean_lap_rate=len(clean) / len(episodes),
-                      per_episode=[ep.to_dict() for ep in episodes])
+                      breakdown=nan_to_none(rows), per_episode=[ep.to_dict() for ep in episodes])
     if args.json:
         from drivesim.atomic import atomic_write
 
@@ -334,24 +359,45 @@ def _run_eval(args, ray_session) -> int:
 
 
 def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args, ray_session=None):
-    """Deterministic drivesim episodes, one at a time, with laps, lap times and collisions."""
+    """Deterministic drivesim episodes, one at a time, with laps, lap times, collisions and
+    the conditions driven in; with --track-set, one generated held-out track each."""
     from drivesim import fixed_track_env
-    from drivesim.evaluation import drive
+    from drivesim.evaluation import HELDOUT_SEED_START, TEST_SEED_START, drive, heldout_tracks
 
     kwargs = dict(policy.env_kwargs if env_kwargs is None else env_kwargs)
-    if args.track:
-        env_id, kwargs = fixed_track_env(env_id, kwargs, args.track)
-    env = make_env(env_id, kwargs)
+    if args.track_set:
+        start = TEST_SEED_START if args.track_set == "test" else HELDOUT_SEED_START
+        tracks = heldout_tracks(args.episodes, start=start)
+        jobs = [(*fixed_track_env(env_id, kwargs, t), args.seed) for t in tracks]
+        env_id, kwargs = jobs[0][0], {k: v for k, v in jobs[0][1].items() if k != "track"}
+    else:
+        if args.track:
+            env_id, kwargs = fixed_track_env(env_id, kwargs, args.track)
+        jobs = [(env_id, kwargs, args.seed + i) for i in range(args.episodes)]
+    env = make_env(*jobs[0][:2])
     try:
         _check_compatible(policy, env, env_id)
-        seeds = [args.seed + i for i in range(args.episodes)]
-        if ray_session is not None:
-            episodes = ray_session.drive(policy, env_id, kwargs, seeds)
+        if ray_session is not None and args.track_set:
+            episodes = ray_session.drive_jobs(policy, jobs)
+        elif ray_session is not None:
+            episodes = ray_session.drive(policy, env_id, kwargs, [seed for _, _, seed in jobs])
+        elif args.track_set:
+            episodes = [_drive_one(policy, *job) for job in jobs]
         else:
-            episodes = [drive(env, policy, seed=s)[0] for s in seeds]
+            episodes = [drive(env, policy, seed=seed)[0] for _, _, seed in jobs]
     finally:
         env.close()
     return env_id, kwargs, episodes
+
+
+def _drive_one(policy, env_id: str, kwargs: dict, seed: int):
+    from drivesim.evaluation import drive
+
+    env = make_env(env_id, kwargs)
+    try:
+        return drive(env, policy, seed=seed)[0]
+    finally:
+        env.close()
 
 
 def _check_compatible(policy, env, env_id: str) -> None:

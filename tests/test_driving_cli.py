@@ -6,7 +6,10 @@ import json
 import cv2
 import pytest
 
+import drivesim
+from drivesim.evaluation import TEST_SEED_START, heldout_tracks, lap_trials
 from drivesim_cli import main
+from cli_run import run
 
 
 def test_quickstart_runs_end_to_end_and_writes_every_file(tmp_path, capsys):
@@ -23,6 +26,13 @@ def test_quickstart_runs_end_to_end_and_writes_every_file(tmp_path, capsys):
     assert all(0.0 <= float(r["completion"]) <= 1.0 for r in rows)
     report = json.loads((out / "evaluation.json").read_text())
     assert report["reference"]["completion"] == 1.0 and len(report["tracks"]) == 2
+    # plain and randomised test tracks, each broken down by condition
+    text = (out / "evaluation.md").read_text()
+    assert text.count("By condition") == 2 and 'randomize="full"' in text
+    randomized = report["randomized"]
+    assert randomized["randomize"] == "full" and len(randomized["tracks"]) == 2
+    assert sum(r["episodes"] for r in randomized["breakdown"] if r["condition"] == "friction") == 2
+    assert randomized["tracks"][0]["agent"]["conditions"] == randomized["tracks"][0]["reference"]["conditions"]
     png = cv2.imread(str(out / "learning_curve.png"))
     assert png is not None and png.shape[0] > 100 and png.shape[1] > 100
     video = cv2.VideoCapture(str(out / "lap.mp4"))
@@ -37,6 +47,36 @@ def test_quickstart_runs_end_to_end_and_writes_every_file(tmp_path, capsys):
 def test_quickstart_rejects_bad_input(tmp_path, capsys, argv, message):
     assert main(["quickstart", "--out", str(tmp_path), *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_eval_on_held_out_test_tracks_breaks_results_down_by_condition(tmp_path, capsys):
+    path = tmp_path / "e.json"
+    assert main(["eval", "--checkpoint", "pretrained", "--episodes", "2", "--env", "drivesim/RandomTrack-v0",
+                 "--env-kwargs", '{"randomize": "full", "max_steps": 200}', "--track-set", "test", "--json", str(path)]) == 0
+    printed = capsys.readouterr().out
+    assert "by condition" in printed and "| tyre grip (x dry asphalt) |" in printed
+    report = json.loads(path.read_text())
+    episodes = report["per_episode"]
+    assert [e["track"] for e in episodes] == ["random:2000000", "random:2000001"] and report["seed"] == 0
+    assert all(e["seed"] == 0 for e in episodes)
+    # the same draws as any driver's lap trials on those tracks (the quickstart's, bench/'s)
+    trials = lap_trials(lambda env: drivesim.ReferenceDriver(env), heldout_tracks(2, TEST_SEED_START),
+                        randomize="full", max_steps=5)
+    assert [e["conditions"] for e in episodes] == [t.conditions for t in trials]
+    assert sum(r["episodes"] for r in report["breakdown"] if r["condition"] == "traffic") == 2
+
+    assert main(["eval", "--checkpoint", "pretrained", "--episodes", "1", "--track-set", "validation",
+                 "--env-kwargs", '{"max_steps": 20}', "--json", str(path)]) == 0
+    assert json.loads(path.read_text())["per_episode"][0]["track"] == "random:1000000"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--track-set", "training"], "invalid choice: 'training'"),
+    (["--track-set", "test", "--track", "oval"], "not allowed with argument"),
+])
+def test_eval_rejects_bad_track_sets(capsys, argv, message):
+    code, _, err = run(capsys, "eval", "--checkpoint", "pretrained", "--episodes", "1", *argv)
+    assert code == 2 and message in err
 
 
 def test_train_on_a_scenario_by_name_keeps_its_settings(tmp_path, capsys):

@@ -159,11 +159,15 @@ def test_eval_and_heldout_trials_on_ray_match_local(ray_session, tmp_path, capsy
                  progress=False, tensorboard=False)
     track = ["--track", "oval", "--env-kwargs", '{"max_steps": 150}']
     for name, args in (("cartpole", ["--checkpoint", str(run), "--episodes", "7"]),
-                       ("driver", ["--checkpoint", "pretrained", "--episodes", "3", *track])):
+                       ("driver", ["--checkpoint", "pretrained", "--episodes", "3", *track]),
+                       ("heldout", ["--checkpoint", "pretrained", "--episodes", "3", "--track-set", "test",
+                                    "--env-kwargs", '{"max_steps": 150, "randomize": "full"}'])):
         assert main(["eval", *args, "--json", str(tmp_path / f"{name}.local.json")]) == 0
         assert main(["eval", *args, "--ray", "local", "--workers", "2", "--json", str(tmp_path / f"{name}.ray.json")]) == 0
         local, on_ray = (json.loads((tmp_path / f"{name}.{kind}.json").read_text()) for kind in ("local", "ray"))
         assert on_ray == local and len(local["returns"]) == int(args[3])
+    assert main(["eval", "--checkpoint", str(run), "--episodes", "1", "--track-set", "test"]) == 2
+    assert "apply to drivesim envs only" in capsys.readouterr().err
     policy = agents.load_policy(resolve_checkpoint("pretrained"))
     tracks, kwargs = heldout_tracks(3), {"max_steps": 150}
     on_ray = [t.to_dict() for t in ray_session.lap_trials(policy, tracks, "drivesim/Track-v0", kwargs)]
