@@ -30,7 +30,8 @@ RANDOM_TRACK_ID = "drivesim/RandomTrack-v0"
 MULTI_CAR_ID = "drivesim/MultiCar-v0"
 ENTRY_POINTS = {TRACK_ID: "drivesim.env:DriveEnv", RANDOM_TRACK_ID: "drivesim.env:RandomTrackEnv",
                 MULTI_CAR_ID: "drivesim.env:DriveEnv"}
-VECTOR_ENTRY_POINTS = {MULTI_CAR_ID: "drivesim.multi_vector:MultiCarVectorEnv"}
+VECTOR_ENTRY_POINTS = {TRACK_ID: "drivesim.batched:TrackVectorEnv", RANDOM_TRACK_ID: "drivesim.batched:RandomTrackVectorEnv",
+                       MULTI_CAR_ID: "drivesim.multi_vector:MultiCarVectorEnv"}
 
 
 def register_envs() -> None:
