@@ -3,7 +3,8 @@
 :func:`plot_learning_curve` reads the run's ``episodes.csv`` (columns ``step`` and ``return``,
 one row per training episode, as ``agents.train`` writes it) and, where present,
 ``heldout.csv`` (columns ``step`` and ``completion``, the held-out lap checks that
-``drivesim train --heldout`` writes). It knows those file formats, not the packages that
+``drivesim train --heldout`` writes; with ``--heldout-randomize`` also ``randomized_completion``,
+the same tracks in a randomised world, drawn as a second line). It knows those file formats, not the packages that
 write them, so ``bench/`` and the CLI use it alike. matplotlib is imported when called.
 """
 
@@ -26,8 +27,8 @@ def read_log(path: Path) -> list[dict[str, float]]:
 
 
 def plot_learning_curve(run_dir: str | Path, png: str | Path, title: str = "") -> Path:
-    """Episode return (with a moving average) and, where logged, held-out lap completion,
-    both against environment steps."""
+    """Episode return (with a moving average) and, where logged, held-out lap completion (on
+    the plain and, where logged, the randomised held-out set), against environment steps."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,8 +52,12 @@ def plot_learning_curve(run_dir: str | Path, png: str | Path, title: str = "") -
     handles, labels = ax.get_legend_handles_labels()
     if heldout:
         ax2 = ax.twinx()
+        randomized = "randomized_completion" in heldout[0]
         ax2.plot([h["step"] for h in heldout], [100 * h["completion"] for h in heldout], "o-", color="tab:green",
-                 label="held-out clean-lap completion (%)")
+                 label=f"held-out clean-lap completion{', plain tracks' if randomized else ''} (%)")
+        if randomized:
+            ax2.plot([h["step"] for h in heldout], [100 * h["randomized_completion"] for h in heldout], "s--",
+                     color="tab:red", label="held-out clean-lap completion, randomised world (%)")
         ax2.set_ylim(-2, 102)
         ax2.set_ylabel("held-out clean laps (%)")
         h2, l2 = ax2.get_legend_handles_labels()

@@ -36,6 +36,8 @@ DEFAULT_STEPS = 1_000_000  # the pretrained driver's recipe: the same seed repro
 def add_quickstart_parser(sub) -> None:
     from agents import ALGORITHMS
 
+    from drivesim_cli.train import add_heldout_randomize_argument
+
     p = sub.add_parser("quickstart", help="the main job: train a driver, plot, evaluate, render",
                        description="Train the hybrid agent to drive (a few minutes on 2 cores), evaluate it on held-out "
                                    "tracks against the reference driver, plot its learning curve and render a lap.")
@@ -52,6 +54,7 @@ def add_quickstart_parser(sub) -> None:
     p.add_argument("--eval-randomize", default="full", choices=tuple(PRESETS),
                    help="also evaluate on the test tracks with this randomize= preset, broken down by condition "
                         "('none': only the plain tracks; default full)")
+    add_heldout_randomize_argument(p)
     p.add_argument("--video-track", default="oval", help="track of the rendered lap (default oval)")
     p.add_argument("--no-video", action="store_true", help="skip the mp4")
     p.set_defaults(func=run)
@@ -91,6 +94,7 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
     from drivesim.plots import plot_learning_curve
 
     from drivesim_cli.driving import HeldoutEvaluator
+    from drivesim_cli.train import heldout_randomize
 
     run_dir = stage / "run"
     tracks = heldout_tracks(args.heldout)
@@ -100,8 +104,13 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
     echo = lambda msg: tqdm.write(msg, file=sys.stderr)  # noqa: E731  (keeps the progress bar intact)
     t0 = time.perf_counter()
     echo(f"[1/4] training {args.algo} on {args.env} for {args.steps:,} steps, seed {args.seed}; "
-         f"held-out check on {len(tracks)} tracks every {every:,} steps")
-    evaluator = HeldoutEvaluator(run_dir, tracks, echo=lambda m: echo("      " + m))
+         f"held-out check on {len(tracks)} tracks every {every:,} steps"
+         + (f", plain and with randomize={args.heldout_randomize}" if args.heldout_randomize not in (None, "none") else ""))
+    try:
+        evaluator = HeldoutEvaluator(run_dir, tracks, echo=lambda m: echo("      " + m),
+                                     randomize=heldout_randomize(args.heldout_randomize))
+    except ValueError as err:
+        raise CLIError(f"--heldout-randomize: {err}") from None
     try:
         result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, out_dir=run_dir,
                               callback=evaluator, callback_every=every)

@@ -71,8 +71,29 @@ def add_train_parser(sub) -> None:
                    help="drivesim envs: every --eval-every steps, drive N held-out generated tracks (never trained on), "
                         "log lap completion to heldout.csv and TensorBoard, and keep the best checkpoint as best.pt")
     p.add_argument("--eval-every", type=int, default=50_000, metavar="STEPS", help="held-out evaluation period (default 50,000)")
+    add_heldout_randomize_argument(p)
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
+
+
+def add_heldout_randomize_argument(p) -> None:
+    p.add_argument("--heldout-randomize", metavar="SPEC",
+                   help="with --heldout: drive the held-out tracks twice, plain (the env's settings without randomize) "
+                        "and with randomize=SPEC (a preset, mild or full, or a JSON table), both logged to heldout.csv "
+                        "(randomized_* columns) and TensorBoard; best.pt then follows the smaller of the two "
+                        "completions. Default: once, with the env's own settings")
+
+
+def heldout_randomize(text: str | None):
+    """--heldout-randomize: None (off), a preset name, or a parsed JSON table."""
+    if text is None or text == "none":
+        return None
+    if not text.lstrip().startswith("{"):
+        return text
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise CLIError(f"--heldout-randomize is not a preset name nor a valid JSON table: {err}") from None
 
 
 def run_train(args) -> int:
@@ -172,7 +193,10 @@ def _heldout_evaluator(args, env_kwargs: dict, ray_session=None, resume: bool = 
     ``resume`` goes on with the run's heldout.csv and best score."""
     if args.heldout < 0 or args.eval_every <= 0:
         raise CLIError("--heldout must be >= 0 and --eval-every > 0")
+    randomize = heldout_randomize(args.heldout_randomize)
     if not args.heldout:
+        if randomize is not None:
+            raise CLIError("--heldout-randomize needs --heldout N (the held-out tracks to drive)")
         return None
     from drivesim import is_drivesim_env
 
@@ -182,9 +206,13 @@ def _heldout_evaluator(args, env_kwargs: dict, ray_session=None, resume: bool = 
         raise CLIError(f"--heldout applies to drivesim envs only, not {args.env!r}")
     from drivesim.evaluation import heldout_tracks
 
-    return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard, echo=_echo(args),
-                            env_id=args.env, run_trials=ray_session.lap_trials if ray_session is not None else None,
-                            resume=resume)
+    try:
+        return HeldoutEvaluator(args.out, heldout_tracks(args.heldout), env_kwargs, tensorboard=not args.no_tensorboard,
+                                echo=_echo(args), env_id=args.env,
+                                run_trials=ray_session.lap_trials if ray_session is not None else None, resume=resume,
+                                randomize=randomize)
+    except ValueError as err:  # a randomize the env refuses, or one a resumed heldout.csv was not written with
+        raise CLIError(f"--heldout-randomize: {err}") from None
 
 
 def _summary(result) -> None:
@@ -210,6 +238,7 @@ def add_resume_parser(sub) -> None:
                    help="drivesim envs: go on driving N held-out tracks every --eval-every steps, extending "
                         "heldout.csv and best.pt (give the N the run was trained with)")
     p.add_argument("--eval-every", type=int, default=50_000, metavar="STEPS", help="held-out evaluation period (default 50,000)")
+    add_heldout_randomize_argument(p)
     p.set_defaults(func=run_resume)
 
 

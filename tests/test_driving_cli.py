@@ -111,3 +111,67 @@ def test_train_heldout_keeps_the_best_checkpoint(tmp_path):
     assert (out / "best.pt").is_file()
     assert main(["train", "--env", "CartPole-v1", "--algo", "hybrid", "--steps", "1024", "--out", str(tmp_path / "cp"),
                  "--heldout", "2"]) == 2
+
+
+def _train_heldout(out, *extra):
+    from cli_run import TINY
+
+    return ["train", "--env", "drivesim/RandomTrack-v0", "--algo", "ppo", "--steps", "128", "--out", str(out), *TINY,
+            "--heldout", "1", "--eval-every", "64", "--env-kwargs", '{"max_steps": 120}', *extra]
+
+
+def _red_pixels(png):
+    image = cv2.imread(str(png))  # BGR; the randomised curve is matplotlib's tab:red (214, 39, 40)
+    return int(((abs(image[:, :, 2].astype(int) - 214) < 12) & (image[:, :, 1] < 70) & (image[:, :, 0] < 70)).sum())
+
+
+def test_train_heldout_randomize_logs_the_plain_and_the_randomised_set(tmp_path, capsys):
+    from drivesim.plots import plot_learning_curve
+
+    from drivesim_cli.driving import HELDOUT_FIELDS, RANDOMIZED_FIELDS
+
+    plain, both = tmp_path / "plain", tmp_path / "both"
+    assert main(_train_heldout(plain)) == 0
+    assert main(_train_heldout(both, "--heldout-randomize", "full")) == 0
+    assert "with randomize='full'" in capsys.readouterr().err
+    read = lambda run: list(csv.DictReader(open(run / "heldout.csv")))  # noqa: E731
+    assert list(read(plain)[0]) == list(HELDOUT_FIELDS)  # off: today's columns, nothing more
+    rows = read(both)
+    assert list(rows[0]) == list(RANDOMIZED_FIELDS) and [int(r["step"]) for r in rows] == [64, 128]
+    for r in rows:
+        assert float(r["score"]) == min(float(r["completion"]), float(r["randomized_completion"]))
+        assert 0 <= float(r["randomized_mean_lap_progress"]) <= 1
+    # the plain columns are the plain run's: the same seed, the same policy, the same tracks
+    assert [r["completion"] for r in rows] == [r["completion"] for r in read(plain)]
+    assert [r["mean_return"] for r in rows] == [r["mean_return"] for r in read(plain)]
+    assert rows[0]["best"] == "1" and (both / "best.pt").is_file()
+    # the learning curve draws the randomised set as a second (red) line only when it was logged
+    assert _red_pixels(plot_learning_curve(both, tmp_path / "both.png")) > 50
+    assert _red_pixels(plot_learning_curve(plain, tmp_path / "plain.png")) == 0
+
+    # resuming goes on with the same held-out sets, and refuses to mix the two kinds of log
+    code, _, err = run(capsys, "resume", "--out", str(both), "--steps", "64", "--no-progress", "--no-tensorboard",
+                       "--heldout", "1", "--eval-every", "64")
+    assert code == 2 and "resume it with --heldout-randomize" in err
+    code, _, err = run(capsys, "resume", "--out", str(both), "--steps", "64", "--no-progress", "--no-tensorboard",
+                       "--heldout", "1", "--eval-every", "64", "--heldout-randomize", "full")
+    assert code == 0, err
+    assert [int(r["step"]) for r in read(both)] == [64, 128, 192] and list(read(both)[0]) == list(RANDOMIZED_FIELDS)
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--heldout-randomize", "wet"], "randomize='wet': must be one of"),
+    (["--heldout-randomize", '{"friction": [1.0, 0.5]}'], "randomize.friction=[1.0, 0.5]: low must be <= high"),
+    (["--heldout-randomize", "{friction"], "not a preset name nor a valid JSON table"),
+    (["--heldout-randomize", "full", "--env-kwargs", '{"friction": 0.8}'], "friction"),
+])
+def test_train_heldout_randomize_rejects_bad_values(tmp_path, capsys, extra, message):
+    code, _, err = run(capsys, *_train_heldout(tmp_path / "run", *extra))
+    assert code == 2 and message in err and "--heldout-randomize" in err
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_heldout_randomize_needs_heldout(tmp_path, capsys):
+    code, _, err = run(capsys, "train", "--env", "drivesim/RandomTrack-v0", "--algo", "ppo", "--steps", "64",
+                       "--out", str(tmp_path / "r"), "--heldout-randomize", "full")
+    assert code == 2 and "needs --heldout N" in err
