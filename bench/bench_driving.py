@@ -61,17 +61,25 @@ def run_ours(algo: str, seed: int, steps: int, every: int, tracks, reference, ta
     return {"learner": algo, "seed": seed, "evals": evals, **_reached(evals, target)}
 
 
-def run_sb3(seed: int, steps: int, every: int, tracks, reference, target: float) -> dict:
+def sb3_ppo(seed: int, env_kwargs: dict | None = None, n_envs: int = 8):
+    """SB3 PPO with the presets' rollout and optimiser settings on ``n_envs`` VecNormalize'd
+    ``RandomTrack-v0`` envs with ``env_kwargs`` (also used by bench/robust_driver.py): (model, venv)."""
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
-    venv = VecNormalize(make_vec_env(ENV, n_envs=8, seed=seed), norm_obs=True, norm_reward=False)
+    venv = VecNormalize(make_vec_env(ENV, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs), norm_obs=True, norm_reward=False)
     lin = lambda f: f * 1e-4  # noqa: E731  (SB3 passes the remaining fraction)
     model = PPO("MlpPolicy", venv, n_steps=128, batch_size=256, n_epochs=10, learning_rate=lin, gamma=0.995,
                 gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5,
                 policy_kwargs={"net_arch": [64, 64], "activation_fn": torch.nn.Tanh, "log_std_init": -1.0}, seed=seed, verbose=0, device="cpu")
+    return model, venv
+
+
+def run_sb3(seed: int, steps: int, every: int, tracks, reference, target: float) -> dict:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    model, venv = sb3_ppo(seed)
     evals: list = []
 
     class Evaluate(BaseCallback):

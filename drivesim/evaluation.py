@@ -10,8 +10,9 @@ default), so the driver has never seen them::
     results = lap_trials(lambda env: drivesim.ReferenceDriver(env), heldout_tracks(20))
     summary(results)   # {"completion": 1.0, "mean_lap_time": 41.2, ...}
 
-:func:`evaluation_table` tables an agent's lap trials against the reference driver's (Markdown
-and a JSON-ready dict), for ``drivesim quickstart`` and ``bench/``.
+:func:`parallel_lap_trials` runs them in worker processes. :func:`evaluation_table` tables an
+agent's lap trials against the reference driver's (Markdown and a JSON-ready dict), for
+``drivesim quickstart`` and ``bench/``.
 
 A driver factory is a callable ``env -> policy`` and a policy a callable ``obs -> action``,
 so a trained network (``lambda env: agents.load_policy(path)``) and the reference driver are
@@ -160,6 +161,31 @@ def lap_trials(make_driver: DriverFactory, tracks: Iterable[str], seed: int = 0,
         finally:
             env.close()
     return results
+
+
+def parallel_lap_trials(make_driver: DriverFactory, tracks: Iterable[str], workers: int = 2, seed: int = 0,
+                        env_id: str = "drivesim/Track-v0", **env_kwargs: Any) -> list[LapTrial]:
+    """:func:`lap_trials` spread over ``workers`` spawned processes, in the same order and with
+    the same results (a trial depends only on its track, seed and settings). ``make_driver``
+    must pickle: a class (``drivesim.ReferenceDriver``) or an object of a module-level class."""
+    tracks = list(tracks)
+    if workers < 1:
+        raise ValueError(f"workers={workers!r}: need at least one")
+    if workers == 1 or len(tracks) < 2:
+        return lap_trials(make_driver, tracks, seed, env_id, **env_kwargs)
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    size = max(1, math.ceil(len(tracks) / (4 * workers)))  # a few chunks a worker: uneven laps balance out
+    chunks = [tracks[i:i + size] for i in range(0, len(tracks), size)]
+    with ProcessPoolExecutor(min(workers, len(chunks)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        parts = pool.map(_lap_trials_chunk, [(make_driver, chunk, seed, env_id, env_kwargs) for chunk in chunks])
+        return [trial for part in parts for trial in part]
+
+
+def _lap_trials_chunk(job: tuple) -> list[LapTrial]:
+    make_driver, tracks, seed, env_id, env_kwargs = job
+    return lap_trials(make_driver, tracks, seed, env_id, **env_kwargs)
 
 
 def summary(results: Sequence[LapTrial]) -> dict[str, float]:

@@ -18,7 +18,7 @@ import threading
 # subcommand name -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "train": ("drivesim_cli.train", "train an agent on a Gymnasium env"),
-    "eval": ("drivesim_cli.train", "evaluate a checkpoint deterministically"),
+    "eval": ("drivesim_cli.evaluate", "evaluate a checkpoint deterministically"),
     "resume": ("drivesim_cli.train", "continue a training run from its checkpoint"),
     "validate": ("drivesim_cli.validate", "the seed paper's protocol on CartPole and MountainCarContinuous"),
     "render": ("drivesim_cli.render", "render an episode to an H.264 mp4"),

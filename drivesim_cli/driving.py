@@ -10,12 +10,14 @@ curve is :func:`drivesim.plots.plot_learning_curve`, the evaluation table
 from __future__ import annotations
 
 import csv
+import json
 import math
 import time
 from pathlib import Path
 from typing import Any, Sequence
 
 from drivesim.plots import read_log
+from drivesim_cli import CLIError
 
 HELDOUT_FIELDS = ("step", "train_seconds", "wall_seconds", "completion", "mean_lap_time", "mean_lap_progress",
                   "mean_return", "collisions", "best")
@@ -133,6 +135,26 @@ def _check_settings(env_id: str, settings: dict[str, Any], track: str) -> None:
     from drivesim import check_env_kwargs, fixed_track_env
 
     check_env_kwargs(*fixed_track_env(env_id, settings, track))
+
+
+def add_heldout_randomize_argument(p) -> None:
+    p.add_argument("--heldout-randomize", metavar="SPEC",
+                   help="with --heldout: drive the held-out tracks twice, plain (the env's settings without randomize) "
+                        "and with randomize=SPEC (a preset, mild or full, or a JSON table), both logged to heldout.csv "
+                        "(randomized_* columns) and TensorBoard; best.pt then follows the smaller of the two "
+                        "completions. Default: once, with the env's own settings")
+
+
+def heldout_randomize(text: str | None):
+    """--heldout-randomize: None (off), a preset name, or a parsed JSON table."""
+    if text is None or text == "none":
+        return None
+    if not text.lstrip().startswith("{"):
+        return text
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise CLIError(f"--heldout-randomize is not a preset name nor a valid JSON table: {err}") from None
 
 
 def _local_lap_trials(policy, tracks: Sequence[str], env_id: str, env_kwargs: dict[str, Any]):

@@ -36,7 +36,7 @@ DEFAULT_STEPS = 1_000_000  # the pretrained driver's recipe: the same seed repro
 def add_quickstart_parser(sub) -> None:
     from agents import ALGORITHMS
 
-    from drivesim_cli.train import add_heldout_randomize_argument
+    from drivesim_cli.driving import add_heldout_randomize_argument
 
     p = sub.add_parser("quickstart", help="the main job: train a driver, plot, evaluate, render",
                        description="Train the hybrid agent to drive (a few minutes on 2 cores), evaluate it on held-out "
@@ -94,7 +94,7 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
     from drivesim.plots import plot_learning_curve
 
     from drivesim_cli.driving import HeldoutEvaluator
-    from drivesim_cli.train import heldout_randomize
+    from drivesim_cli.driving import heldout_randomize
 
     run_dir = stage / "run"
     tracks = heldout_tracks(args.heldout)

@@ -45,3 +45,16 @@ def test_crashing_driver_fails_with_its_collision_counted():
 def test_lap_trials_refuse_an_env_that_is_not_drivesim():
     with pytest.raises(ValueError, match="not a drivesim env"):
         lap_trials(lambda env: (lambda obs: 0), ["x"], env_id="CartPole-v1")
+
+
+def test_parallel_lap_trials_are_the_serial_ones_in_order():
+    from drivesim.evaluation import TEST_SEED_START, parallel_lap_trials
+
+    tracks = heldout_tracks(3, TEST_SEED_START)
+    settings = {"randomize": "full", "max_steps": 60}
+    serial = lap_trials(drivesim.ReferenceDriver, tracks, **settings)
+    parallel = parallel_lap_trials(drivesim.ReferenceDriver, tracks, workers=2, **settings)
+    assert [t.to_dict() for t in parallel] == [t.to_dict() for t in serial]
+    assert [t.track for t in parallel] == tracks
+    with pytest.raises(ValueError, match="workers"):
+        parallel_lap_trials(drivesim.ReferenceDriver, tracks, workers=0)
