@@ -43,10 +43,12 @@ def test_quickstart_runs_end_to_end_and_writes_every_file(tmp_path, capsys):
     (["--env", "CartPole-v1"], "not a drivesim env"),
     (["--steps", "0"], "--steps"),
     (["--heldout", "0"], "--heldout"),
+    (["--heldout-randomize", "wet"], "--heldout-randomize: drivesim: randomize='wet'"),
 ])
 def test_quickstart_rejects_bad_input(tmp_path, capsys, argv, message):
     assert main(["quickstart", "--out", str(tmp_path), *argv]) == 2
     assert message in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())  # nothing left behind, not even the staging folder
 
 
 def test_eval_on_held_out_test_tracks_breaks_results_down_by_condition(tmp_path, capsys):
