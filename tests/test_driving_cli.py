@@ -177,3 +177,38 @@ def test_heldout_randomize_needs_heldout(tmp_path, capsys):
     code, _, err = run(capsys, "train", "--env", "drivesim/RandomTrack-v0", "--algo", "ppo", "--steps", "64",
                        "--out", str(tmp_path / "r"), "--heldout-randomize", "full")
     assert code == 2 and "needs --heldout N" in err
+
+
+def test_heldout_best_follows_the_worse_of_the_plain_and_the_randomised_set(tmp_path):
+    from types import SimpleNamespace
+
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from drivesim.evaluation import LapTrial
+    from drivesim_cli.driving import HeldoutEvaluator
+
+    # completions per check: plain rises while the randomised set falls at the third check
+    plan = {"plain": [0.5, 0.5, 1.0, 1.0], "randomized": [0.0, 0.5, 0.0, 1.0]}
+    calls = []
+
+    def run_trials(policy, tracks, env_id, settings):
+        world = "randomized" if "randomize" in settings else "plain"
+        calls.append((world, settings))
+        done = plan[world][sum(w == world for w, _ in calls) - 1]
+        return [LapTrial(t, 0, i < done * len(tracks), 40.0, 0, 1.0, 10.0, 100) for i, t in enumerate(tracks)]
+
+    saved = []
+    evaluator = HeldoutEvaluator(tmp_path, ["random:1000000", "random:1000001"], {"randomize": "mild", "max_steps": 50},
+                                 run_trials=run_trials, randomize="full")
+    for step in (100, 200, 300, 400):
+        evaluator(SimpleNamespace(steps=step, train_seconds=1.0, policy=lambda: None,
+                                  save_checkpoint=lambda path, step=step: saved.append(step)))
+    evaluator.close()
+    # the plain set drops the run's own randomize, the randomised one replaces it; other settings stay
+    assert calls[0] == ("plain", {"max_steps": 50}) and calls[1] == ("randomized", {"max_steps": 50, "randomize": "full"})
+    rows = list(csv.DictReader(open(tmp_path / "heldout.csv")))
+    assert [float(r["score"]) for r in rows] == [0.0, 0.5, 0.0, 1.0]
+    assert [r["best"] for r in rows] == ["1", "1", "0", "1"] and saved == [100, 200, 400]
+    scalars = EventAccumulator(str(tmp_path / "tb")).Reload()
+    assert [e.value for e in scalars.Scalars("heldout/randomized_completion")] == plan["randomized"]
+    assert [e.value for e in scalars.Scalars("heldout/completion")] == plan["plain"]
