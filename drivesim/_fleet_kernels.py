@@ -64,117 +64,121 @@ def tyre_substep(state, out, rows, consts, ctrl, dt):
     """One physics sub-step of the tyre model for every car: the same arithmetic as
     :meth:`drivesim.car.Car.substep`. Reads ``state`` (all bodies), writes the new
     ``[vx, vy, w]`` of every body into ``out`` (bodies that are not cars keep theirs)."""
-    steer = ctrl[:, C_STEER]
-    steer_cmd = ctrl[:, C_STEER_CMD]
-    throttle = ctrl[:, C_THROTTLE]
     for r in range(state.shape[0]):
         out[r, 0] = state[r, S_VX]
         out[r, 1] = state[r, S_VY]
         out[r, 2] = state[r, S_W]
     for i in range(rows.shape[0]):
-        k = consts[i]
-        r = rows[i]
-        # steering with a rate limit
-        st = steer[i]
-        target = steer_cmd[i] * k[K_MAX_STEER]
-        lim = k[K_STEER_LIM]
-        if target > st + lim:
-            st += lim
-        elif target < st - lim:
-            st -= lim
+        tyre_car(state[rows[i]], out[rows[i]], consts[i], ctrl[i], dt)
+
+
+@njit(cache=True)
+def tyre_car(st8, out, k, cr, dt):
+    """The tyre model of one car for one sub-step (:meth:`drivesim.car.Car.substep`'s
+    arithmetic): ``st8`` its body's ``[angle, x, y, vx, vy, w]``, ``out`` gets its new
+    ``[vx, vy, w]``; ``k`` its tyre constants, ``cr`` its ctrl row (steering updated, slips
+    written). Shared by the traffic (:func:`tyre_substep`) and the batched env."""
+    # steering with a rate limit
+    st = cr[C_STEER]
+    target = cr[C_STEER_CMD] * k[K_MAX_STEER]
+    lim = k[K_STEER_LIM]
+    if target > st + lim:
+        st += lim
+    elif target < st - lim:
+        st -= lim
+    else:
+        st = target
+    cr[C_STEER] = st
+    ang = st8[S_ANGLE]
+    vx = st8[S_VX]
+    vy = st8[S_VY]
+    w = st8[S_W]
+    c = math.cos(ang)
+    s = math.sin(ang)
+    v_long = vx * c + vy * s
+    # longitudinal force
+    th = cr[C_THROTTLE]
+    f = 0.0
+    braking = th == 0.0
+    if th > 0.0:
+        if v_long < -0.5:
+            f = th * k[K_MAX_BRAKE]
+            braking = True
         else:
-            st = target
-        steer[i] = st
-        ang = state[r, S_ANGLE]
-        vx = state[r, S_VX]
-        vy = state[r, S_VY]
-        w = state[r, S_W]
-        c = math.cos(ang)
-        s = math.sin(ang)
-        v_long = vx * c + vy * s
-        # longitudinal force
-        th = throttle[i]
-        f = 0.0
-        braking = th == 0.0
-        if th > 0.0:
-            if v_long < -0.5:
-                f = th * k[K_MAX_BRAKE]
-                braking = True
-            else:
-                md = k[K_MAX_DRIVE]
-                f = th * (md if v_long < 1.0 or k[K_MAX_POWER] / v_long > md else k[K_MAX_POWER] / v_long)
-        elif th < 0.0:
-            if v_long > 0.5:
-                f = th * k[K_MAX_BRAKE]
-                braking = True
-            elif v_long > -k[K_MAX_REV_V]:
-                f = th * k[K_MAX_REV_F]
-        f_cap = k[K_F_CAP]
-        if f > f_cap:
-            f = f_cap
-        elif f < -f_cap:
-            f = -f_cap
-        f_used = f
-        f -= k[K_DRAG] * v_long * (v_long if v_long > 0.0 else -v_long)
-        if v_long > 0.0:
-            f -= k[K_ROLL_F]
-        elif v_long < 0.0:
-            f += k[K_ROLL_F]
-        inv_m = k[K_INV_M]
-        inv_i = k[K_INV_I]
-        dv = f * inv_m * dt
-        if v_long != 0.0 and (v_long + dv) * v_long < 0.0 and (braking or f_used == 0.0):
-            dv = -v_long
-        vx += dv * c
-        vy += dv * s
-        # lateral tyre impulses, clipped to each axle's share of the friction circle
-        grip = f_used / k[K_MU_MG]
-        grip = 1.0 - grip * grip
-        grip = math.sqrt(grip) if grip > 0.0 else 0.0
-        sf = math.sin(ang + st)
-        cf = math.cos(ang + st)
-        nfx = -sf
-        nfy = cf
-        nrx = -s
-        nry = c
-        a = k[K_A]
-        b = k[K_B]
-        rfx = a * c
-        rfy = a * s
-        rrx = -b * c
-        rry = -b * s
-        uf = (vx - w * rfy) * nfx + (vy + w * rfx) * nfy
-        ur = (vx - w * rry) * nrx + (vy + w * rrx) * nry
-        crf = rfx * nfy - rfy * nfx
-        crr = rrx * nry - rry * nrx
-        kff = inv_m + crf * crf * inv_i
-        krr = inv_m + crr * crr * inv_i
-        kfr = (nfx * nrx + nfy * nry) * inv_m + crf * crr * inv_i
-        det = kff * krr - kfr * kfr
-        jf = (-uf * krr + ur * kfr) / det
-        jr = (-ur * kff + uf * kfr) / det
-        shift = k[K_TRANSFER] * f_used
-        bf = (k[K_BF0] - shift) * grip
-        br = (k[K_BR0] + shift) * grip
-        if jf > bf or jf < -bf or jr > br or jr < -br:
-            jf = bf if jf > bf else (-bf if jf < -bf else jf)
-            jr = (-ur - kfr * jf) / krr
-            jr = br if jr > br else (-br if jr < -br else jr)
-            jf = (-uf - kfr * jr) / kff
-            jf = bf if jf > bf else (-bf if jf < -bf else jf)
-        ctrl[i, C_SLIP_F] = uf + kff * jf + kfr * jr
-        ctrl[i, C_SLIP_R] = ur + kfr * jf + krr * jr
-        vx += (jf * nfx + jr * nrx) * inv_m
-        vy += (jf * nfy + jr * nry) * inv_m
-        w += (crf * jf + crr * jr) * inv_i
-        sp2 = vx * vx + vy * vy
-        if sp2 > k[K_VMAX2]:
-            q = k[K_VMAX] / math.sqrt(sp2)
-            vx *= q
-            vy *= q
-        out[r, 0] = vx
-        out[r, 1] = vy
-        out[r, 2] = w
+            md = k[K_MAX_DRIVE]
+            f = th * (md if v_long < 1.0 or k[K_MAX_POWER] / v_long > md else k[K_MAX_POWER] / v_long)
+    elif th < 0.0:
+        if v_long > 0.5:
+            f = th * k[K_MAX_BRAKE]
+            braking = True
+        elif v_long > -k[K_MAX_REV_V]:
+            f = th * k[K_MAX_REV_F]
+    f_cap = k[K_F_CAP]
+    if f > f_cap:
+        f = f_cap
+    elif f < -f_cap:
+        f = -f_cap
+    f_used = f
+    f -= k[K_DRAG] * v_long * (v_long if v_long > 0.0 else -v_long)
+    if v_long > 0.0:
+        f -= k[K_ROLL_F]
+    elif v_long < 0.0:
+        f += k[K_ROLL_F]
+    inv_m = k[K_INV_M]
+    inv_i = k[K_INV_I]
+    dv = f * inv_m * dt
+    if v_long != 0.0 and (v_long + dv) * v_long < 0.0 and (braking or f_used == 0.0):
+        dv = -v_long
+    vx += dv * c
+    vy += dv * s
+    # lateral tyre impulses, clipped to each axle's share of the friction circle
+    grip = f_used / k[K_MU_MG]
+    grip = 1.0 - grip * grip
+    grip = math.sqrt(grip) if grip > 0.0 else 0.0
+    sf = math.sin(ang + st)
+    cf = math.cos(ang + st)
+    nfx = -sf
+    nfy = cf
+    nrx = -s
+    nry = c
+    a = k[K_A]
+    b = k[K_B]
+    rfx = a * c
+    rfy = a * s
+    rrx = -b * c
+    rry = -b * s
+    uf = (vx - w * rfy) * nfx + (vy + w * rfx) * nfy
+    ur = (vx - w * rry) * nrx + (vy + w * rrx) * nry
+    crf = rfx * nfy - rfy * nfx
+    crr = rrx * nry - rry * nrx
+    kff = inv_m + crf * crf * inv_i
+    krr = inv_m + crr * crr * inv_i
+    kfr = (nfx * nrx + nfy * nry) * inv_m + crf * crr * inv_i
+    det = kff * krr - kfr * kfr
+    jf = (-uf * krr + ur * kfr) / det
+    jr = (-ur * kff + uf * kfr) / det
+    shift = k[K_TRANSFER] * f_used
+    bf = (k[K_BF0] - shift) * grip
+    br = (k[K_BR0] + shift) * grip
+    if jf > bf or jf < -bf or jr > br or jr < -br:
+        jf = bf if jf > bf else (-bf if jf < -bf else jf)
+        jr = (-ur - kfr * jf) / krr
+        jr = br if jr > br else (-br if jr < -br else jr)
+        jf = (-uf - kfr * jr) / kff
+        jf = bf if jf > bf else (-bf if jf < -bf else jf)
+    cr[C_SLIP_F] = uf + kff * jf + kfr * jr
+    cr[C_SLIP_R] = ur + kfr * jf + krr * jr
+    vx += (jf * nfx + jr * nrx) * inv_m
+    vy += (jf * nfy + jr * nry) * inv_m
+    w += (crf * jf + crr * jr) * inv_i
+    sp2 = vx * vx + vy * vy
+    if sp2 > k[K_VMAX2]:
+        q = k[K_VMAX] / math.sqrt(sp2)
+        vx *= q
+        vy *= q
+    out[0] = vx
+    out[1] = vy
+    out[2] = w
 
 
 @njit(cache=True)

@@ -38,6 +38,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ._batch import BatchCore
 from .env import ActionError, DriveEnv, RandomTrackEnv, _check_action
 
 __all__ = ["DriveVectorEnv", "TrackVectorEnv", "RandomTrackVectorEnv", "MAX_ENVS"]
@@ -71,6 +72,7 @@ class DriveVectorEnv(VectorEnv):
         self._terminations = np.zeros(n, dtype=np.bool_)
         self._truncations = np.zeros(n, dtype=np.bool_)
         self._has_reset = False
+        self._core = BatchCore(self.envs, self._add_info)
 
     # -- gym vector API ------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -79,6 +81,7 @@ class DriveVectorEnv(VectorEnv):
         for i, (env, s) in enumerate(zip(self.envs, seeds)):
             self._obs[i], info = env.reset(seed=s, options=options)
             infos = self._add_info(infos, info, i)
+            self._core.attach(i)
         self._has_reset = True
         return self._obs.copy(), infos
 
@@ -86,15 +89,26 @@ class DriveVectorEnv(VectorEnv):
         if not self._has_reset:
             raise RuntimeError("drivesim: call reset() before step()")
         controls = self._check_actions(actions)
-        infos: dict[str, Any] = {}
-        for i, env in enumerate(self.envs):
-            obs, self._rewards[i], self._terminations[i], self._truncations[i], info = env.step(controls[i])
-            if self._terminations[i] or self._truncations[i]:
-                infos = self._add_info(infos, {"final_obs": obs, "final_info": info}, i)
-                obs, info = env.reset()
-            self._obs[i] = obs
+        core, obs = self._core, self._obs
+        rewards, terms, truncs = self._rewards, self._terminations, self._truncations
+        finished = core.step(controls, obs, rewards, terms, truncs) if len(core.fast_idx) else {}
+        infos = core.infos() if len(core.fast_idx) else {}
+        final: dict[int, dict[str, Any]] = {}
+        for i in np.flatnonzero(~core.fast).tolist():
+            finished[i] = self.envs[i].step(controls[i])
+        for i, (o, r, te, tr, info) in finished.items():
+            obs[i], rewards[i], terms[i], truncs[i] = o, r, te, tr
+            if te or tr:  # SyncVectorEnv keeps a finished episode's info for final_info only
+                final[i] = info
+            else:
+                infos = self._add_info(infos, info, i)
+        for i in np.flatnonzero(terms | truncs).tolist():  # same-step autoreset
+            last = final[i] if i in final else core.info_dict(i)
+            infos = self._add_info(infos, {"final_obs": obs[i].copy(), "final_info": last}, i)
+            obs[i], info = self.envs[i].reset()
             infos = self._add_info(infos, info, i)
-        return (self._obs.copy(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos)
+            core.attach(i)
+        return obs.copy(), rewards.copy(), terms.copy(), truncs.copy(), infos
 
     def render(self):
         return tuple(env.render() for env in self.envs)
@@ -132,11 +146,11 @@ class DriveVectorEnv(VectorEnv):
         if a.shape != (self.num_envs, 2):
             raise ActionError(actions, f"an array of shape ({self.num_envs}, 2), one [steering, throttle] a sub-env, "
                                        f"not {a.shape}")
-        a = a.astype(np.float64)
-        bad = ~np.isfinite(a).all(axis=1)
-        if bad.any():
-            raise ActionError(actions, f"finite (sub-envs {np.flatnonzero(bad).tolist()} are not)")
-        return np.clip(a, -1.0, 1.0)
+        a = np.asarray(a, dtype=np.float64)
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
+            raise ActionError(actions, f"finite (sub-envs {bad} are not)")
+        return np.maximum(np.minimum(a, 1.0), -1.0)
 
 
 class TrackVectorEnv(DriveVectorEnv):

@@ -307,9 +307,17 @@ class DriveEnv(gym.Env):
                 fleet.substep(dt)
                 car.substep(dt)
             fleet.sync()
+        return self._finish_step(*car.read_state())
+
+    def _finish_step(self, x: float, y: float, ang: float, speed: float):
+        """The step after the physics, from the car's new ``(x, y, heading, speed)``: progress,
+        reward, episode end, observation and info (also the batched env's way for the rare
+        cases its kernels leave to the env: see :mod:`drivesim._batch`)."""
+        car = self.car
+        contacts = self.contacts
+        fleet = self.fleet
         self.steps += 1
         self.time = self.steps * self.step_dt
-        x, y, ang, speed = car.read_state()
         cfg = self.config
 
         out = not (math.isfinite(x) and math.isfinite(y) and math.isfinite(ang))

@@ -214,6 +214,8 @@ class World:
         # rays are cast in a query-only copy of the static world, indexed by a spatial hash
         # (see drivesim.sensors); the physics space keeps its bounding-box tree (cheap steps)
         self.ray_space = QuerySpace(segments, WALL_RADIUS, polys, 4.0, max(1000, 4 * len(shapes)))
+        self.segments, self.polys = segments, polys  # the shapes' data (drivesim._batch packs them)
+        self.obstacle_shapes = shapes[len(segments):]
         self.contacts = Contacts()
         space.on_collision(COLL_CAR, COLL_STATIC, begin=self.contacts.begin, separate=self.contacts.separate)
         space.on_collision(COLL_CAR, COLL_TRAFFIC, begin=self.contacts.begin, separate=self.contacts.separate)

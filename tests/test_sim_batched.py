@@ -108,3 +108,87 @@ def test_bad_input_is_a_named_error():
         DriveVectorEnv(num_envs=0)
     with pytest.raises(drivesim.EnvConfigError, match="num_rays"):
         _batched("drivesim/Track-v0", 2, num_rays=0)
+
+
+def test_fast_path_covers_plain_settings_and_leaves_the_others_to_the_env():
+    plain = _batched("drivesim/Track-v0", 2)
+    plain.reset(seed=0)
+    assert plain.unwrapped._core.fast.all()
+    for kw in ({"traffic": 2}, {"sensor_noise": 0.1}, {"action_delay": 2}, {"ray_hit_info": True}, {"render_mode": "rgb_array"}):
+        envs = _batched("drivesim/Track-v0", 2, **kw)
+        envs.reset(seed=0)
+        assert not envs.unwrapped._core.fast.any(), kw
+
+
+def test_mixed_fast_and_plain_stepping_sub_envs_match_lone_envs(monkeypatch):
+    """Sub-envs on the fast path and sub-envs stepped by DriveEnv.step in one batch."""
+    from drivesim import _batch
+
+    real = _batch.is_fast
+    monkeypatch.setattr(_batch, "is_fast", lambda env: real(env) and env.track_seed % 2 == 0)  # varies by episode
+    assert _assert_same_run("drivesim/RandomTrack-v0", 4, 200, seed=3, max_steps=70) >= 4
+
+
+def test_contacts_without_termination_and_a_car_off_the_track():
+    kw = {"track": "oval", "obstacles": [{"s": 40.0, "offset": 0.0, "length": 2.0, "width": 3.0}],
+          "terminate_on_collision": False, "contact_penalty": 0.5, "max_steps": 300}
+    batched, lone = _batched("drivesim/Track-v0", 3, **kw), _lone_envs("drivesim/Track-v0", 3, **kw)
+    assert data_equivalence(batched.reset(seed=4), lone.reset(seed=4), exact=True)
+    straight = np.tile(np.array([[0.0, 0.8]], np.float32), (3, 1))
+    hits = 0
+    for t in range(260):
+        if t == 120:  # sub-env 1's car tunnels out of the world: the env's own code ends the episode
+            for envs in (batched.unwrapped.envs, [e.unwrapped for e in lone.envs]):
+                envs[1].car.body.position = (0.0, 500.0)
+        out_b, out_l = batched.step(straight), lone.step(straight)
+        for x, y in zip(out_b, out_l):
+            assert data_equivalence(x, y, exact=True), t
+        hits += int(out_b[4]["collisions"].sum())
+        if t == 120:
+            assert out_b[2][1] and out_b[4]["final_info"]["collisions_by"]["off_track"][1] == 1
+    assert hits > 0
+
+
+def test_a_lap_driven_by_the_reference_driver_is_counted_alike():
+    lone = gym.make("drivesim/Track-v0", track="oval", max_steps=900)
+    driver = drivesim.ReferenceDriver(lone)
+    obs, _ = lone.reset(seed=2)
+    actions = []
+    for _ in range(800):
+        actions.append(driver(obs))
+        obs, *_ = lone.step(actions[-1])
+    assert lone.unwrapped.progress.laps >= 1
+    batched, lones = _batched("drivesim/Track-v0", 2, track="oval", max_steps=900), _lone_envs("drivesim/Track-v0", 2, track="oval", max_steps=900)
+    assert data_equivalence(batched.reset(seed=[2, 2]), lones.reset(seed=[2, 2]), exact=True)
+    for a in actions:
+        out_b, out_l = batched.step(np.stack([a, a])), lones.step(np.stack([a, a]))
+        for x, y in zip(out_b, out_l):
+            assert data_equivalence(x, y, exact=True)
+    assert list(out_b[4]["laps"]) == [1, 1] and len(out_b[4]["lap_times"][0]) == 1
+
+
+def test_ray_and_clearance_kernels_read_what_chipmunk_reads():
+    from drivesim import _batch, _batch_kernels as K
+
+    rng = np.random.default_rng(1)
+    for track, obstacles in (("hairpins", None), ("oval", [{"s": 60.0, "offset": 2.0, "length": 2.0, "width": 2.0},
+                                                          {"s": 160.0, "offset": -3.0, "length": 1.0, "width": 3.0, "angle": 30.0}])):
+        env = drivesim.DriveEnv(track=track, obstacles=obstacles)
+        env.reset(seed=0)
+        geo = _batch.pack_geometry(env)[None, :]
+        params = np.zeros((1, K.N_PARAMS))
+        params[0, K.P_CLEAR_MAX] = env._clear_max
+        idx = np.zeros(1, dtype=np.int64)
+        frac, clear, ties = np.zeros((1, env.config.num_rays)), np.zeros(1), np.zeros(1, bool)
+        zero = np.zeros(1, dtype=np.int64)  # no collision, nothing flagged
+        for k in range(600):
+            if obstacles and k % 3 == 0:
+                ob = env.track.obstacles[k % 2]
+                x, y, h = ob.x + rng.uniform(-4, 4), ob.y + rng.uniform(-4, 4), 0.0
+            else:  # on the track, on and in the walls
+                x, y, h = env.track.point_at(rng.uniform(0, env.track.length), rng.uniform(-1.2, 1.2) * env.track.half_width)
+            state = np.array([[h + rng.uniform(-3, 3), x, y, 0.0, 0.0, 0.0]])
+            K.cast_rays(idx, state, np.array(env.sensor._dirs), env.config.ray_range, geo, frac)
+            assert frac[0].tolist() == env.sensor.cast_fractions(x, y, state[0, 0])
+            K.clearance(idx, state, geo, params, env.car.p.length, env.car.p.width, clear, ties, zero, zero)
+            assert ties[0] or clear[0] == env._clearance(x, y, state[0, 0])
