@@ -23,6 +23,11 @@ Conventions: every sub-env's static geometry and centreline live in one row of `
 ``H_*`` header entries). Function pointers and Chipmunk objects travel as integers: the
 intrinsics below turn them into calls and stores (64-bit platforms, where a pointer and a
 64-bit integer are passed alike).
+
+Why this module is long: it holds every kernel of the fast path, which share the packed
+geometry layout and call one another (numba compiles them together), and the Chipmunk ports
+are kept line for line beside the C they reproduce (``cpShape.c``, ``cpPolyShape.c``) so that
+they can be checked against it.
 """
 
 from __future__ import annotations
