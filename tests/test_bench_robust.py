@@ -1,0 +1,31 @@
+"""bench/robust_driver.py, the robust driver's yardstick, on a tiny case: every driver on the
+same plain and randomised test tracks, with the targets and the breakdown by condition."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_robust_driver_bench_judges_every_driver_on_the_same_tracks(tmp_path):
+    out = tmp_path / "robust.json"
+    cmd = [sys.executable, str(ROOT / "bench" / "robust_driver.py"), "--checkpoint", "pretrained", "--tracks", "2",
+           "--workers", "1", "--train-sb3", "1024", "--sb3-out", str(tmp_path / "sb3"), "--json", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "| tyre grip (x dry asphalt) |" in done.stdout and "## Targets" in done.stdout
+    report = json.loads(out.read_text())
+    assert (tmp_path / "sb3" / "model.zip").is_file() and (tmp_path / "sb3" / "vecnormalize.pkl").is_file()
+    for world, randomize in (("plain", "none"), ("randomized", "full")):
+        r = report[world]
+        assert r["randomize"] == randomize and set(r["drivers"]) == {"hybrid", "sb3-ppo"}
+        tracks = {name: [t["track"] for t in trials] for name, trials in r["per_track"].items()}
+        assert all(t == ["random:2000000", "random:2000001"] for t in tracks.values())
+        conditions = [[t["conditions"] for t in trials] for trials in r["per_track"].values()]
+        assert all(c == conditions[0] for c in conditions)  # the same draws for every driver
+        assert r["reference"]["completion"] == 1.0
+        assert sum(row["episodes"] for row in r["breakdown"]["hybrid"] if row["condition"] == "friction") == 2
+    assert report["plain"]["drivers"]["hybrid"]["completion"] == 1.0  # the pretrained driver laps plain tracks
+    assert {t["target"]: t["met"] for t in report["targets"]}["plain: hybrid 100% clean laps"] is True
