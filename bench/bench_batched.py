@@ -9,7 +9,9 @@ Measures, in the same run and on one core (numba, OpenMP and torch threads = 1):
 2. the anchor: ``gymnasium.vector.SyncVectorEnv`` over N ``gymnasium.make("drivesim/Track-v0")``
    copies (same-step autoreset, as the trainer uses it), the same actions; and the ratio;
 3. the same two on ``drivesim/RandomTrack-v0``, where every reset generates a new track
-   (about 20 ms: resets weigh more there), and the batched env at N = 1 against a lone env.
+   (about 20 ms: resets weigh more there), and the batched env at N = 1 against a lone env;
+4. in every round, a lone ``gymnasium.make`` env too: a gauge of how fast the shared core was
+   then (the batched env's rate over the lone env's, in the same round).
 
 Actions are random, mostly forward (steering uniform in [-0.3, 0.3], throttle |U(-1, 1)|): the
 cars drive, crash now and then and are reset (autoresets included in the time). The two envs
@@ -72,16 +74,21 @@ def lone_rate(env_id: str, acts: np.ndarray, seed: int, **kw) -> float:
 
 
 def compare(env_id: str, n: int, steps: int, repeat: int, **kw) -> None:
+    """Batched, SyncVectorEnv and (a speed gauge of the moment) one lone env, round after round."""
     acts = actions(n, steps)
     batched, sync = make("batched", env_id, n, **kw), make("sync", env_id, n, **kw)
-    got = {"batched": [], "sync": []}
+    got = {"batched": [], "sync": [], "lone": []}
     for r in range(repeat):
         got["batched"].append(rate(batched, acts, seed=r))
         got["sync"].append(rate(sync, acts, seed=r))
+        got["lone"].append(lone_rate(env_id, actions(1, 10 * steps, seed=r), r, **kw))
     b, s = max(got["batched"]), max(got["sync"])
-    print(f"{env_id} {kw or ''} N={n}: batched {b:,.0f} steps/s (median {statistics.median(got['batched']):,.0f}); "
-          f"SyncVectorEnv {s:,.0f} (median {statistics.median(got['sync']):,.0f}); ratio {b / s:.2f}x "
-          f"(medians {statistics.median(got['batched']) / statistics.median(got['sync']):.2f}x)")
+    med = {k: statistics.median(v) for k, v in got.items()}
+    gauge = max(b / lone for b, lone in zip(got["batched"], got["lone"]))
+    print(f"{env_id} {kw or ''} N={n}: batched {b:,.0f} steps/s (median {med['batched']:,.0f}); "
+          f"SyncVectorEnv {s:,.0f} (median {med['sync']:,.0f}); ratio {b / s:.2f}x (medians "
+          f"{med['batched'] / med['sync']:.2f}x); a lone env {max(got['lone']):,.0f} (median {med['lone']:,.0f}), "
+          f"the batched env at most {gauge:.2f}x a lone env of the same round")
 
 
 def main() -> None:
