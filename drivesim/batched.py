@@ -18,7 +18,9 @@ Contract (Gymnasium 1.x vector API):
   ``infos["final_obs"][i]`` / ``infos["final_info"]`` hold the last ones, exactly as
   ``gymnasium.vector.SyncVectorEnv(..., autoreset_mode=SAME_STEP)`` gives them;
 - ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i``; ``seed=[s_0, .., s_{N-1}]`` one by
-  one (``None`` entries unseeded); ``options`` go to every sub-env;
+  one (``None`` entries unseeded); ``options`` go to every sub-env, and
+  ``options["reset_mask"]`` (a bool array) resets only the sub-envs it marks, as
+  ``SyncVectorEnv`` does;
 - ``infos`` are batched as ``SyncVectorEnv`` batches them (arrays and ``_key`` masks);
 - ``actions`` must have shape ``(num_envs, 2)`` and be finite: anything else is a
   :class:`drivesim.ActionError` naming the problem, before any sub-env moves.
@@ -77,9 +79,18 @@ class DriveVectorEnv(VectorEnv):
     # -- gym vector API ------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         seeds = self._seeds(seed)
+        mask = np.ones(self.num_envs, dtype=np.bool_)
+        if options is not None and "reset_mask" in options:  # SyncVectorEnv's partial reset
+            options = dict(options)
+            mask = options.pop("reset_mask")
+            if not isinstance(mask, np.ndarray) or mask.shape != (self.num_envs,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"drivesim: options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},) "
+                                 f"with at least one True, got {mask!r}")
+            if not self._has_reset and not mask.all():
+                raise RuntimeError("drivesim: the first reset() must reset every sub-env")
         infos: dict[str, Any] = {}
-        for i, (env, s) in enumerate(zip(self.envs, seeds)):
-            self._obs[i], info = env.reset(seed=s, options=options)
+        for i in np.flatnonzero(mask).tolist():
+            self._obs[i], info = self.envs[i].reset(seed=seeds[i], options=options)
             infos = self._add_info(infos, info, i)
             self._core.attach(i)
         self._has_reset = True

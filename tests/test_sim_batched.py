@@ -192,3 +192,19 @@ def test_ray_and_clearance_kernels_read_what_chipmunk_reads():
             assert frac[0].tolist() == env.sensor.cast_fractions(x, y, state[0, 0])
             K.clearance(idx, state, geo, params, env.car.p.length, env.car.p.width, clear, ties, zero, zero)
             assert ties[0] or clear[0] == env._clearance(x, y, state[0, 0])
+
+
+def test_reset_mask_resets_only_the_marked_sub_envs_as_sync_vector_env_does():
+    batched, lone = _batched("drivesim/Track-v0", 3, max_steps=50), _lone_envs("drivesim/Track-v0", 3, max_steps=50)
+    batched.reset(seed=1), lone.reset(seed=1)
+    rng = np.random.default_rng(2)
+    for a in _actions(rng, 3, 30):
+        batched.step(a), lone.step(a)
+    mask = np.array([False, True, False])
+    out_b = batched.reset(seed=[None, 9, None], options={"reset_mask": mask})
+    out_l = lone.reset(seed=[None, 9, None], options={"reset_mask": mask.copy()})
+    assert data_equivalence(out_b, out_l, exact=True) and list(out_b[1]["_laps"]) == [False, True, False]
+    for a in _actions(rng, 3, 40):
+        assert data_equivalence(batched.step(a), lone.step(a), exact=True)
+    with pytest.raises(ValueError, match="reset_mask"):
+        batched.reset(options={"reset_mask": np.zeros(3, dtype=bool)})
