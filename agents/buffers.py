@@ -33,12 +33,13 @@ def td0_targets(rewards: np.ndarray, next_q: np.ndarray, terminated: np.ndarray,
 
 
 def minibatches(batch: dict[str, torch.Tensor], batch_size: int, generator: torch.Generator | None = None) -> Iterator[dict[str, torch.Tensor]]:
-    """Shuffled minibatches covering the batch once (the last one may be smaller)."""
+    """Shuffled minibatches covering the batch once (the last one may be smaller). The batch
+    is permuted once, then sliced: views, not one gather per tensor and minibatch."""
     n = next(iter(batch.values())).shape[0]
     perm = torch.randperm(n, generator=generator)
+    shuffled = {k: v[perm] for k, v in batch.items()}
     for start in range(0, n, batch_size):
-        idx = perm[start:start + batch_size]
-        yield {k: v[idx] for k, v in batch.items()}
+        yield {k: v[start:start + batch_size] for k, v in shuffled.items()}
 
 
 def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:

@@ -33,10 +33,15 @@ def ppo_clip_loss(logp: torch.Tensor, logp_old: torch.Tensor, advantage: torch.T
 
 
 @torch.no_grad()
-def ratio_diagnostics(logp: torch.Tensor, logp_old: torch.Tensor, clip_eps: float) -> tuple[float, float]:
-    """(approx KL(old||new) by the low-variance estimator (rho - 1) - log rho, clip fraction)."""
+def ratio_diagnostic_tensors(logp: torch.Tensor, logp_old: torch.Tensor, clip_eps: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """(approx KL(old||new) by the low-variance estimator (rho - 1) - log rho, clip fraction),
+    as 0-d tensors (read them in one go: each `.item()` is a synchronisation)."""
     log_ratio = logp - logp_old
     ratio = log_ratio.exp()
-    approx_kl = ((ratio - 1) - log_ratio).mean().item()
-    clipfrac = ((ratio - 1.0).abs() > clip_eps).float().mean().item()
-    return approx_kl, clipfrac
+    return ((ratio - 1) - log_ratio).mean(), ((ratio - 1.0).abs() > clip_eps).float().mean()
+
+
+def ratio_diagnostics(logp: torch.Tensor, logp_old: torch.Tensor, clip_eps: float) -> tuple[float, float]:
+    """`ratio_diagnostic_tensors` as floats."""
+    approx_kl, clipfrac = ratio_diagnostic_tensors(logp, logp_old, clip_eps)
+    return approx_kl.item(), clipfrac.item()

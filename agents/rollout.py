@@ -60,6 +60,10 @@ class Collector(ABC):
     @abstractmethod
     def collect(self, act: ActFn, n_steps: int) -> Rollout: ...
 
+    def attach(self, agent) -> None:
+        """Called once with the run's agent after it is made (a collector that keeps its own
+        copy of the policy, `agents.pipeline.OverlappedCollector`, reads its weights)."""
+
     def describe(self) -> dict[str, Any]:
         """What the checkpoint records about how the rollouts were collected."""
         return {"kind": "local", "workers": 1}

@@ -32,15 +32,15 @@ from .algorithms import make_agent
 from .checkpoint import CheckpointError, check_compatible, load_checkpoint, non_finite, save_checkpoint, space_from_spec, space_spec
 from .config import CommonConfig, ConfigError, config_class, load_toml, make_config, resolve_config, to_dict
 from .evaluate import DeterministicPolicy
-from .rollout import Collector, FinishedEpisode, VectorEnvCollector
+from . import pipeline
+from .rollout import Collector, FinishedEpisode
 from .runlog import RunLog, write_config_toml
 
 RESUME_SEED_STRIDE = 7919
 """A resumed run reseeds with seed + RESUME_SEED_STRIDE * (1 + steps done): a fresh seed,
 so that it does not replay the random streams of the run's start, and still deterministic."""
 
-RECENT_EPISODES = 100
-"""`recent_return` (metrics.csv, the progress bar) is the mean return of this many last episodes."""
+RECENT_EPISODES = 100  # `recent_return` (metrics.csv, the progress bar): the mean return of this many last episodes
 
 LOSS_KEYS = ("policy_loss", "value_loss", "entropy", "approx_kl")
 """The logged scalars that must stay finite (else the run has diverged)."""
@@ -239,10 +239,10 @@ def _resolve_train_config(algo: str, env_id: str, config, config_file, overrides
     return cfg
 
 
-def _make_collector(env_id: str, env_kwargs: dict[str, Any], cfg: CommonConfig, seed: int,
+def _make_collector(env_id: str, env_kwargs: dict[str, Any], cfg: CommonConfig, algo: str, seed: int,
                     make: Callable[..., Collector] | None = None) -> Collector:
     try:
-        return (make or VectorEnvCollector)(env_id, env_kwargs, cfg.num_envs, seed, cfg.vectorization)
+        return pipeline.make_collector(env_id, env_kwargs, cfg, algo, seed, make)
     except Exception as err:
         if type(err).__module__.startswith("gymnasium") or isinstance(err, (ModuleNotFoundError, ImportError)):
             raise ConfigError(f"cannot make env {env_id!r}: {type(err).__name__}: {err}") from None
@@ -281,12 +281,13 @@ class _Run:
         resuming = state.agent is not None
         seed_everything(state.run_seed())  # before the collector and the agent draw from torch / numpy
         self.owns_collector = collector is None
-        self.collector = collector or _make_collector(env_id, env_kwargs, cfg, state.run_seed(), make_collector)
+        self.collector = collector or _make_collector(env_id, env_kwargs, cfg, algo, state.run_seed(), make_collector)
         try:
             self.agent = make_agent(algo, cfg, self.collector.observation_space, self.collector.action_space)
             if resuming:
                 check_compatible(state, self.collector, env_id)
                 self.agent.load_state_dict(state.agent)
+            self.collector.attach(self.agent)
         except BaseException:
             self.close_collector()
             raise
@@ -388,7 +389,7 @@ class _Run:
 # rest shape the networks, the optimiser state or the envs, or are the algorithm: a new run).
 RESUMABLE_KEYS = ("lr", "lr_actor", "lr_critic", "lr_schedule", "clip_eps", "clip_schedule", "ent_coef", "vf_coef",
                   "target_kl", "n_epochs", "batch_size", "n_steps", "max_grad_norm", "gae_lambda", "gamma",
-                  "sde_sample_freq", "norm_adv", "clip_vloss", "torch_threads", "log_interval", "vectorization")
+                  "sde_sample_freq", "norm_adv", "clip_vloss", "torch_threads", "log_interval", "vectorization", "collection")
 
 
 def resumed_config(ckpt: dict[str, Any], config_toml: str | Path) -> tuple[CommonConfig, dict[str, tuple[Any, Any]]]:

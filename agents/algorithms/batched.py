@@ -24,7 +24,7 @@ from torch import nn
 
 from ..buffers import explained_variance, gae, minibatches, td0_targets
 from ..config import BatchedConfig, HybridConfig, PPOConfig
-from ..objectives import hybrid_loss, ppo_clip_loss, ratio_diagnostics
+from ..objectives import hybrid_loss, ppo_clip_loss, ratio_diagnostic_tensors
 from ..policies import QCritic, ValueCritic
 from .base import Agent, schedule
 
@@ -94,11 +94,12 @@ class BatchedAgent(Agent):
         clip_eps = max(self.clip_schedule(progress_remaining), 1e-3)
         for group in self.optimizer.param_groups:
             group["lr"] = lr
-        stats: dict[str, list[float]] = {k: [] for k in STAT_KEYS}
+        stats: list[torch.Tensor] = []  # one row of STAT_KEYS per gradient step, read once at the end
         for _epoch in range(cfg.n_epochs):
             if not self._epoch(batch, clip_eps, stats):
                 break
-        out = {k: float(np.mean(v)) for k, v in stats.items()}
+        columns = zip(*torch.stack(stats).tolist())
+        out = {k: float(np.mean(v)) for k, v in zip(STAT_KEYS, columns)}
         out["explained_variance"] = explained_variance(pred, returns)
         out["lr"] = lr
         out["clip_eps"] = clip_eps
@@ -123,17 +124,18 @@ class BatchedAgent(Agent):
         }
         return batch, returns, pred
 
-    def _epoch(self, batch: dict[str, torch.Tensor], clip_eps: float, stats: dict[str, list[float]]) -> bool:
+    def _epoch(self, batch: dict[str, torch.Tensor], clip_eps: float, stats: list[torch.Tensor]) -> bool:
         """One pass of minibatch steps over the rollout; False if approx KL stopped it early."""
         target_kl = self.cfg.target_kl
         for mb in minibatches(batch, self.cfg.batch_size):
             kl = self._minibatch_step(mb, clip_eps, stats)
-            if target_kl > 0 and kl > 1.5 * target_kl:
+            if target_kl > 0 and kl.item() > 1.5 * target_kl:
                 return False
         return True
 
-    def _minibatch_step(self, mb: dict[str, torch.Tensor], clip_eps: float, stats: dict[str, list[float]]) -> float:
-        """One gradient step; appends its scalars to `stats` and returns its approx KL."""
+    def _minibatch_step(self, mb: dict[str, torch.Tensor], clip_eps: float, stats: list[torch.Tensor]) -> torch.Tensor:
+        """One gradient step; appends its scalars (STAT_KEYS, a tensor) to `stats` and
+        returns its approx KL (a 0-d tensor)."""
         cfg = self.cfg
         d = self.actor.dist(mb["obs"])
         logp = d.log_prob(mb["actions"])
@@ -149,9 +151,8 @@ class BatchedAgent(Agent):
         if cfg.max_grad_norm > 0:
             nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
         self.optimizer.step()
-        kl, cf = ratio_diagnostics(logp.detach(), mb["logp_old"], clip_eps)
-        for k, val in zip(STAT_KEYS, (pg_loss.item(), v_loss.item(), entropy.item(), kl, cf)):
-            stats[k].append(val)
+        kl, cf = ratio_diagnostic_tensors(logp.detach(), mb["logp_old"], clip_eps)
+        stats.append(torch.stack([pg_loss.detach(), v_loss.detach(), entropy.detach(), kl, cf]))
         return kl
 
 
