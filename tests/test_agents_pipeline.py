@@ -1,5 +1,6 @@
 """Collecting while learning (agents/pipeline.py): the one-rollout policy lag, reproducibility
-in another process, learning, errors; and the batched env under the sequential trainer."""
+in another process, learning, errors. (The batched env under the sequential trainer:
+tests/test_learning_batched.py.)"""
 
 import subprocess
 import sys
@@ -110,18 +111,3 @@ def test_a_given_collector_factory_collects_sequentially_with_a_warning():
     collector.close()
     assert type(collector) is VectorEnvCollector
     assert any("overlapped" in str(w.message) for w in caught)
-
-
-def test_batched_env_gives_the_sequential_trainer_the_same_run(tmp_path):
-    """vectorization 'auto' (drivesim's batched env) and 'sync' (SyncVectorEnv of lone envs):
-    the same weights, so switching the driving preset to the batched env changed nothing else."""
-    import drivesim  # noqa: F401  (registers the ids)
-
-    def run(vectorization):
-        r = agents.train("drivesim/RandomTrack-v0", "hybrid", seed=1, steps=2048, out_dir=tmp_path / vectorization,
-                         progress=False, tensorboard=False, overrides={"vectorization": vectorization, "collection": "sequential"})
-        return r, _actor_bytes(r.checkpoint)
-
-    (auto, auto_actor), (sync, sync_actor) = run("auto"), run("sync")
-    assert auto_actor == sync_actor and auto.episode_returns == sync.episode_returns
-    assert agents.load_checkpoint(auto.checkpoint)["collector"] == {"kind": "local", "workers": 1}
