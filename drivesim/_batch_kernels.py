@@ -144,10 +144,19 @@ def _circle_alpha(cx, cy, r1, ax, ay, bx, by):
 
 
 @njit(cache=True)
-def _segment_alpha(g, o, ax, ay, bx, by):
-    """``cpShapeSegmentQuery`` of the segment shape at ``g[o:o+7]`` for the ray a->b (radius 0),
-    for a start outside the shape (see :func:`_inside`): its alpha, or NO_HIT."""
+def _segment_alpha(g, o, ax, ay, bx, by, length):
+    """``cpShapeSegmentQuery`` of the segment shape at ``g[o:o+7]`` for the ray a->b (radius 0,
+    ``length`` long), for a start outside the shape (see :func:`_inside`): its alpha, or NO_HIT.
+    A segment whose two ends lie on one side of the ray's line, farther than its radius plus
+    1 um, cannot be hit (neither its side nor its end caps): it is passed over first."""
     sax, say, sbx, sby, nx, ny, rad = g[o], g[o + 1], g[o + 2], g[o + 3], g[o + 4], g[o + 5], g[o + 6]
+    ex = bx - ax
+    ey = by - ay
+    side_a = ex * (say - ay) - ey * (sax - ax)
+    side_b = ex * (sby - ay) - ey * (sbx - ax)
+    far = (rad + 1e-6) * length
+    if (side_a > far and side_b > far) or (side_a < -far and side_b < -far):
+        return NO_HIT
     d = (sax - ax) * nx + (say - ay) * ny
     r = rad + 0.0
     fnx, fny = (-nx, -ny) if d > 0.0 else (nx, ny)
@@ -237,9 +246,9 @@ def _poly_alpha(g, o, ax, ay, bx, by):
 
 
 @njit(cache=True)
-def _item_alpha(g, item, ax, ay, bx, by):
+def _item_alpha(g, item, ax, ay, bx, by, length):
     if item >= 0:
-        return _segment_alpha(g, int(g[H_SEG]) + item * SEG_W, ax, ay, bx, by)
+        return _segment_alpha(g, int(g[H_SEG]) + item * SEG_W, ax, ay, bx, by, length)
     o = int(g[int(g[H_POLYQ]) - item - 1])
     return _poly_alpha(g, o, ax, ay, bx, by)
 
@@ -291,7 +300,7 @@ def _ray(g, ax, ay, bx, by, length):
     while 0 <= ix < ncx and 0 <= iy < ncy:
         c = cells + iy * ncx + ix
         for k in range(int(g[c]), int(g[c + 1])):
-            a = _item_alpha(g, int(g[items + k]), ax, ay, bx, by)
+            a = _item_alpha(g, int(g[items + k]), ax, ay, bx, by, length)
             if a < best:
                 best = a
         t_next = t_x if t_x < t_y else t_y
@@ -363,7 +372,15 @@ def _nearest(g, px, py, lim):
                     for k in range(int(g[c]), int(g[c + 1])):
                         item = int(g[items + k])
                         if item >= 0:
-                            d, qx, qy = _segment_nearest(g, int(g[H_SEG]) + item * SEG_W, px, py)
+                            o = int(g[H_SEG]) + item * SEG_W
+                            reach = best + pad
+                            if reach > 0.0:  # a capsule whose box is farther than the best cannot win or tie
+                                r = g[o + 6]
+                                gx = max(min(g[o], g[o + 2]) - r - px, px - max(g[o], g[o + 2]) - r, 0.0)
+                                gy = max(min(g[o + 1], g[o + 3]) - r - py, py - max(g[o + 1], g[o + 3]) - r, 0.0)
+                                if gx * gx + gy * gy > reach * reach:
+                                    continue
+                            d, qx, qy = _segment_nearest(g, o, px, py)
                         else:
                             d, qx, qy = _poly_nearest(g, int(g[int(g[H_POLYP]) - item - 1]), px, py)
                         if d < best:
