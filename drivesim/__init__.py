@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from . import tracks, video
 from .driver import ReferenceDriver
-from .config import EnvConfig, EnvConfigError
+from .config import EnvConfig, EnvConfigError, observation_settings
 from .env import ActionError, DriveEnv, RandomTrackEnv
 from .registration import check_env_kwargs, fixed_track_env, is_drivesim_env, register_envs
 from .tracks import Track, TrackError, generate_track, list_tracks, load_track
@@ -38,6 +38,7 @@ __all__ = [
     "check_env_kwargs",
     "fixed_track_env",
     "is_drivesim_env",
+    "observation_settings",
     "parallel_env",
 ]
 

@@ -27,7 +27,8 @@ import numpy as np
 
 from .tracks import Obstacle, Track, TrackError, parse_start
 
-__all__ = ["EnvConfig", "EnvConfigError", "UnknownSettingError", "markdown_table"]
+__all__ = ["EnvConfig", "EnvConfigError", "UnknownSettingError", "markdown_table", "OBSERVATION_SETTINGS",
+           "observation_settings"]
 
 
 class EnvConfigError(ValueError):
@@ -276,6 +277,10 @@ class EnvConfig:
                            "the track file's `traffic`; `None` keeps the track file's")
     ray_hit_info: bool = setting(False, Flag(), "add to the observation, per ray, what it hit (0 nothing, 1/3 wall, "
                                                 "2/3 obstacle, 1 car) and a car's closing speed / 50 m/s")
+    observe_motion: bool = setting(False, Flag(), "add to the observation what an IMU and the drive-by-wire "
+                                                  "controller report: yaw rate / 3 rad/s, sideways (slip) velocity / "
+                                                  "10 m/s, and the last commanded steering and throttle (before "
+                                                  "any `action_delay`)")
     friction: Any = setting(1.0, Custom(_check_friction, "number, 0 (excluded) to 5, or `(low, high)` within it"),
                             "tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or `(low, high)`: "
                             "a value drawn uniformly from `self.np_random` at every reset (domain "
@@ -352,6 +357,16 @@ class EnvConfig:
                 raise UnknownSettingError(key, kwargs[key], "unknown keyword argument",
                                           f"{env_id}: unknown keyword argument {key!r} (valid: {', '.join(names)})")
         return cls(**kwargs)
+
+
+#: the settings that add readings to the observation and change nothing in the world: a policy
+#: trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
+OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion")
+
+
+def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The :data:`OBSERVATION_SETTINGS` among ``env_kwargs`` that are on (e.g. a checkpoint's)."""
+    return {k: env_kwargs[k] for k in OBSERVATION_SETTINGS if env_kwargs.get(k)}
 
 
 def _default_text(f) -> str:

@@ -45,6 +45,11 @@ from .world import CONTACT_KINDS, WALL_RADIUS, World, resolve_track, resolve_tra
 
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
 
+#: ``observe_motion`` adds this many readings; their scales (a car turns at most ~3 rad/s)
+MOTION_DIMS = 4
+MOTION_YAW_RATE = 3.0  # rad/s
+MOTION_SIDE_SPEED = 10.0  # m/s
+
 
 class DriveEnv(gym.Env):
     """A top-down car on a closed track, driven by steering and throttle, seeing by range rays.
@@ -74,6 +79,10 @@ class DriveEnv(gym.Env):
     | num_rays       | signed forward speed / 50 m/s                                       | [-1, 1] |
     | num_rays + 1   | steering angle / 30 degrees                                         | [-1, 1] |
     | num_rays + 2   | heading relative to the track direction / pi (+ = pointing left)    | [-1, 1] |
+
+    ``ray_hit_info`` appends ``2 * num_rays`` values (what each ray hit, a car's closing speed);
+    ``observe_motion`` then appends 4: yaw rate / 3 rad/s, sideways velocity / 10 m/s (+ = to
+    the left), and the last commanded steering and throttle, each clipped to [-1, 1].
 
     ## Reward
 
@@ -260,7 +269,10 @@ class DriveEnv(gym.Env):
             self.track_seed = int(self.np_random.integers(lo, hi))
             self._build_world(resolve_track(self.config, generate_track(self.track_seed)))
         x, y, h = self._place_cars()
+        start = self.track.start_pose
         self._draw_episode_settings()
+        if self.track.start_pose != start:  # an enlarged track (randomize's track_scale): the same offset from its start
+            x, y = x - start[0] + self.track.start_pose[0], y - start[1] + self.track.start_pose[1]
         self.car.reset(x, y, h)
         fleet = self.fleet
         if fleet is not None:  # after the car: the fleet finds every body's place in the space
@@ -281,6 +293,7 @@ class DriveEnv(gym.Env):
         self.trail = [(x, y)]
         d = self._action_delay
         self._delayed = collections.deque([(0.0, 0.0)] * d) if d > 0 else None
+        self._last_command = (0.0, 0.0)
         self.last_rays = None
         obs, clearance = self._observe(x, y, h, 0.0, None)
         return obs, self._info(0.0, clearance)
@@ -289,6 +302,7 @@ class DriveEnv(gym.Env):
         if self._needs_reset:
             raise RuntimeError("drivesim: call reset() before step() (the episode has ended or not begun)")
         steer, throttle = _check_action(action)
+        self._last_command = (steer, throttle)
         if self._delayed is not None:
             self._delayed.append((steer, throttle))
             steer, throttle = self._delayed.popleft()
@@ -398,9 +412,19 @@ class DriveEnv(gym.Env):
         obs = car_observation(rays, speed, self.car.steer, ang - self.progress.track_heading, self.car.p)
         if cfg.ray_hit_info:
             obs = np.concatenate([obs, details.ravel().astype(np.float32)])
+        if cfg.observe_motion:
+            obs = np.concatenate([obs, self._motion(ang)])
         if clearance is None:
             clearance = self._clearance(x, y, ang)
         return obs, clearance
+
+    def _motion(self, ang: float) -> np.ndarray:
+        """``observe_motion``'s readings: yaw rate, sideways velocity, the last command."""
+        body = self.car.body
+        vx, vy = body.velocity
+        side = -vx * math.sin(ang) + vy * math.cos(ang)  # + = sliding to the left
+        out = np.array([body.angular_velocity / MOTION_YAW_RATE, side / MOTION_SIDE_SPEED, *self._last_command])
+        return np.clip(out, -1.0, 1.0).astype(np.float32)
 
     def _ray_cars(self, x: float, y: float, ang: float, frac: np.ndarray, kinds: np.ndarray) -> np.ndarray | None:
         """Lower the rays' readings ``frac`` where a traffic car is nearer than the walls;
@@ -509,7 +533,8 @@ class ActionError(ValueError):
 def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
     """The observation and action spaces of a car with ``cfg``'s rays (the tables in :class:`DriveEnv`)."""
     n = cfg.num_rays
-    low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else []))
+    low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else [])
+                         + ([-np.ones(MOTION_DIMS)] if cfg.observe_motion else []))
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)

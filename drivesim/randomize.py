@@ -11,6 +11,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 
 | key                 | unit          | what is drawn at each reset                                   |
 |---------------------|---------------|---------------------------------------------------------------|
+| `track_scale`       | x track size  | the track enlarged by this factor (1 <= x <= 3): longer straights, wider bends, the same width |
 | `width_scale`       | x track width | the track narrowed to this share of its width (0 < x <= 1)    |
 | `friction`          | x dry asphalt | tyre grip multiplier                                          |
 | `sensor_noise`      | m             | std of the Gaussian noise on every ray                        |
@@ -36,6 +37,11 @@ The presets, and the real conditions they stand for:
 | `traffic`         | 0 - 2 cars    | 0 - 5 cars     | an empty road to light traffic; with more cars on a 6-8 m road the traffic queues behind a slow car and a lap no longer fits in 2000 steps |
 | `traffic_speed`   | 10 - 15 m/s   | 8 - 20 m/s     | the cars' desired speeds: 36-54 km/h, a town road; full 29-72 km/h |
 | `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; now and then a car broken down on the shoulder |
+
+``track_scale`` is in neither preset (so their draws are unchanged); a training table adds it
+(``{"base": "full", "track_scale": [1, 2]}``): generated tracks are 0.5-1 km round with bends
+of 12 m radius and more, where nothing is learnt above about 25 m/s; enlarged, they hold the
+long fast sweeps of a circuit like the builtin ``flow`` (2.4 km, laps at 34 m/s).
 
 Reproducibility: at each reset the env takes one draw from ``self.np_random`` and seeds a
 fresh generator with it and the track's name (``numpy.random.default_rng([draw,
@@ -95,6 +101,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 # key -> (integer?, low bound, low bound open?, high bound): the values a range may take
 _BOUNDS: dict[str, tuple[bool, float, bool, float]] = {
+    "track_scale": (False, 1.0, False, 3.0),
     "width_scale": (False, 0.0, True, 1.0),
     "friction": (False, 0.0, True, 2.0),
     "sensor_noise": (False, 0.0, False, 5.0),
@@ -163,6 +170,7 @@ class Randomization:
     """Parsed ``randomize=`` setting: the ranges to draw from (``None``: not randomised)."""
 
     name: str = "none"
+    track_scale: tuple[float, float] | None = None
     width_scale: tuple[float, float] | None = None
     friction: tuple[float, float] | None = None
     sensor_noise: tuple[float, float] | None = None
@@ -234,8 +242,10 @@ class Randomization:
         (traffic last, so that drawing it or not leaves the other draws as they are);
         ``traffic=False``: an env without traffic cars, which draws none."""
         out = WorldDraw(track=track)
+        if self.track_scale is not None:  # first: the presets, which do not scale, keep their draws
+            out.track = scaled(track, float(rng.uniform(*self.track_scale)))
         if self.width_scale is not None:
-            out.track = narrowed(track, float(rng.uniform(*self.width_scale)))
+            out.track = narrowed(out.track, float(rng.uniform(*self.width_scale)))
         if self.friction is not None:
             out.friction = float(rng.uniform(*self.friction))
         if self.sensor_noise is not None:
@@ -297,6 +307,8 @@ class WorldDraw:
     def report(self, spec: Randomization, original_width: float) -> dict[str, Any]:
         """``info["randomization"]``: the drawn values, only for the keys ``spec`` randomises."""
         out: dict[str, Any] = {"preset": spec.name}
+        if spec.track_scale is not None:
+            out["length"] = self.track.length
         if spec.width_scale is not None:
             out["width"] = self.track.width
             out["width_scale"] = self.track.width / original_width
@@ -327,6 +339,33 @@ def narrowed(track: Track, scale: float) -> Track:
         return track
     return Track(track.name, 2 * half, track.centerline, track.control_points, track.obstacles, track.start,
                  track.description, track.source)
+
+
+def scaled(track: Track, scale: float) -> Track:
+    """``track`` enlarged ``scale`` times about the origin, its width kept: the centreline, the
+    start pose and each obstacle's place along the track (its lateral offset and size kept).
+    Enlarging keeps a valid track valid (every radius of curvature grows, the width does not)."""
+    if scale == 1.0:
+        return track
+    start = None
+    if track.start is not None:
+        x, y, h = track.start
+        start = (x * scale, y * scale, h)
+    obstacles = []
+    for ob in track.obstacles:
+        _, s, lat = track.project(ob.x, ob.y)
+        x, y, _ = _scaled_point(track, scale, s, lat)
+        obstacles.append(Obstacle(x, y, ob.length, ob.width, ob.angle))  # headings do not change
+    return Track(track.name, track.width, track.centerline * scale, track.control_points * scale, tuple(obstacles),
+                 start, track.description, track.source, track.traffic)
+
+
+def _scaled_point(track: Track, scale: float, s: float, lat: float) -> tuple[float, float, float]:
+    """The point ``lat`` metres beside arc length ``s * scale`` of ``track`` enlarged ``scale``
+    times (scaling moves the centreline point, not its heading)."""
+    x, y, h = track.point_at(s, 0.0)
+    n = (-math.sin(h), math.cos(h))
+    return x * scale + lat * n[0], y * scale + lat * n[1], h
 
 
 def _start_s(track: Track) -> float:

@@ -118,10 +118,11 @@ def _run_eval(args, ray_session) -> int:
 def _drive_episodes(policy, env_id: str, env_kwargs: dict | None, args, ray_session=None):
     """Deterministic drivesim episodes, one at a time, with laps, lap times, collisions and
     the conditions driven in; with --track-set, one generated held-out track each."""
-    from drivesim import fixed_track_env
+    from drivesim import fixed_track_env, observation_settings
     from drivesim.evaluation import HELDOUT_SEED_START, TEST_SEED_START, drive, heldout_tracks
 
-    kwargs = dict(policy.env_kwargs if env_kwargs is None else env_kwargs)
+    # given settings replace the checkpoint's, but the readings it was trained with (observe_motion...) stay
+    kwargs = dict(policy.env_kwargs) if env_kwargs is None else {**observation_settings(policy.env_kwargs), **env_kwargs}
     if args.track_set:
         start = TEST_SEED_START if args.track_set == "test" else HELDOUT_SEED_START
         tracks = heldout_tracks(args.episodes, start=start)

@@ -111,14 +111,18 @@ def _checkpoint_driver(path: str):
 
     from agents import load_policy
 
+    from drivesim import observation_settings
+
     p = resolve_checkpoint(path)
     try:
-        load_policy(str(p))  # fail early, in this process, on a bad file
+        policy = load_policy(str(p))  # fail early, in this process, on a bad file
     except Exception as err:  # noqa: BLE001
         raise CLIError(f"--checkpoint {path}: cannot load: {err}") from None
     # a shipped checkpoint is named as such, so that its suite's baseline matches it
     name = path if path in PRETRAINED else "checkpoint"
-    return Driver(name, functools.partial(_checkpoint_policy, str(p.resolve())))
+    # the readings it was trained with (observe_motion...) are added to every drivesim scenario's env
+    settings = tuple(sorted(observation_settings(policy.env_kwargs).items()))
+    return Driver(name, functools.partial(_checkpoint_policy, str(p.resolve())), settings)
 
 
 def run_regress(args) -> int:

@@ -71,6 +71,10 @@ def run(args) -> int:
     drivesim_class = env_class(env_id)
     env_kwargs["render_mode"] = "rgb_array"
     if drivesim_class is not None:
+        if policy is not None and args.env is not None:  # another env: with the readings it was trained with
+            from drivesim import observation_settings
+
+            env_kwargs.update(observation_settings(policy.env_kwargs or {}))
         env_kwargs["render_size"] = args.size
         env_kwargs["render_view"] = args.view
         if args.track is not None:

@@ -35,9 +35,20 @@ class NotApplicable(Exception):
 class Driver:
     name: str
     factory: Callable[..., Callable]  # factory(env) -> policy
+    #: drivesim env keywords the driver's observation needs (e.g. ``(("observe_motion", True),)``
+    #: for a policy trained with it), added to every drivesim scenario's env; they add readings
+    #: to the observation and change nothing in the world
+    drivesim_settings: tuple[tuple[str, Any], ...] = ()
 
     def __call__(self, env):
         return self.factory(env)
+
+
+def driver_env_settings(spec: Any, scenario) -> dict[str, Any]:
+    """The env keywords that driver ``spec`` adds to ``scenario``'s env (see :class:`Driver`)."""
+    if isinstance(spec, Driver) and spec.drivesim_settings and scenario.family == "drivesim":
+        return dict(spec.drivesim_settings)
+    return {}
 
 
 class RandomPolicy:

@@ -17,7 +17,7 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from scenarios.drivers import NotApplicable, check_driver, driver_name, make_policy
+from scenarios.drivers import NotApplicable, check_driver, driver_env_settings, driver_name, make_policy
 from scenarios.metrics import graded_metrics
 from scenarios.pool import run_tasks
 from scenarios.pool import start_method as _start_method
@@ -214,7 +214,7 @@ def run_scenario(scenario: Scenario, seed: int, driver: Any = "reference", env_o
     t0 = time.perf_counter()
     env = None
     try:
-        env = make(scenario, **(env_overrides or {}))
+        env = make(scenario, **{**driver_env_settings(driver, scenario), **(env_overrides or {})})
         policy = make_policy(driver, env, seed)
         if hasattr(policy, "reset"):
             policy.reset()

@@ -8,6 +8,8 @@ import pytest
 
 from drivesim_cli import main
 
+from cli_run import TINY
+
 SHORT = """
     description = "the first 60 steps of the oval"
     seeds = [0, 1]
@@ -177,3 +179,23 @@ def test_a_checkpoint_that_fits_no_scenario_is_bad_input(tmp_path, capsys, monke
     capsys.readouterr()
     code, _, err = regress(capsys, "--suite", str(tmp_path / "mixed.toml"), "--checkpoint", str(tmp_path / "cp"))
     assert code == 2 and "can drive no scenario of suite 'mixed'" in err and "does not match" in err
+
+
+def test_a_checkpoint_trained_with_extra_readings_gets_them_in_every_drivesim_scenario(tmp_path, capsys, monkeypatch):
+    import agents
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mixed.toml").write_text(MIXED)
+    assert main(["train", "--env", "drivesim/Track-v0", "--algo", "hybrid", "--steps", "64", "--out", str(tmp_path / "cp"),
+                 "--env-kwargs", '{"track": "oval", "observe_motion": true}', *TINY]) == 0
+    assert agents.load_policy(tmp_path / "cp").observation_space.shape == (23,)
+    capsys.readouterr()
+    code, out, _ = regress(capsys, "--suite", str(tmp_path / "mixed.toml"), "--checkpoint", str(tmp_path / "cp"))
+    report = json.loads((tmp_path / "runs" / "regress" / "mixed.checkpoint.json").read_text())
+    assert report["counts"].get("ERROR", 0) == 0 and report["counts"]["N/A"] == 1, out  # racetrack: highway-env
+    oval = [r for r in report["runs"] if r["scenario"] == "lap-oval"]
+    assert len(oval) == 3 and all(r["status"] in ("pass", "fail") and r["metrics"]["steps"] > 0 for r in oval)
+    # eval with other settings keeps the readings the checkpoint needs
+    assert main(["eval", "--checkpoint", str(tmp_path / "cp"), "--episodes", "1", "--env-kwargs", '{"track": "hairpins"}',
+                 "--json", str(tmp_path / "e.json")]) == 0
+    assert json.loads((tmp_path / "e.json").read_text())["env_kwargs"] == {"observe_motion": True, "track": "hairpins"}

@@ -223,3 +223,37 @@ def test_an_episode_has_obstacles_or_traffic_not_both():
         kinds.add("obstacles" if drawn["obstacles"] else "traffic")
         assert (env.unwrapped.fleet is None) == (not drawn["traffic"])
     assert kinds == {"obstacles", "traffic"}
+
+
+def test_track_scale_enlarges_the_track_keeps_width_and_obstacles_and_leaves_presets_alone():
+    full = Randomization.parse("full")
+    assert full.track_scale is None and Randomization.parse("mild").track_scale is None
+    plain = gym.make("drivesim/Track-v0", track="oval", obstacles=[{"s": 60.0, "offset": 3.0, "length": 1.0, "width": 1.0}])
+    plain.reset(seed=0)
+    base = plain.unwrapped.track
+    env = gym.make("drivesim/Track-v0", track="oval", obstacles=[{"s": 60.0, "offset": 3.0, "length": 1.0, "width": 1.0}],
+                   randomize={"track_scale": [1.5, 2.5]})
+    for seed in range(3):
+        _, info = env.reset(seed=seed)
+        track = env.unwrapped.track
+        scale = track.length / base.length
+        assert 1.5 - 1e-6 <= scale <= 2.5 + 1e-6 and info["randomization"]["length"] == pytest.approx(track.length)
+        assert track.width == base.width
+        (ob,) = track.obstacles  # the box stays beside the centreline, at its place along the track
+        _, s, lat = track.project(ob.x, ob.y)
+        assert lat == pytest.approx(3.0, abs=0.05) and s == pytest.approx(60.0 * scale, rel=0.01)
+    with pytest.raises(ValueError, match="randomize.track_scale"):
+        gym.make("drivesim/RandomTrack-v0", randomize={"track_scale": [0.5, 1.0]})
+    # with full's keys and a scale, a generated track is enlarged and still drawn reproducibly
+    table = {"base": "full", "track_scale": [1.0, 2.0]}
+    a = gym.make("drivesim/RandomTrack-v0", randomize=table)
+    b = gym.make("drivesim/RandomTrack-v0", randomize=table)
+    assert a.reset(seed=5)[1]["randomization"] == b.reset(seed=5)[1]["randomization"]
+    big = gym.make("drivesim/RandomTrack-v0", randomize={"track_scale": 2.0})
+    for seed in range(3):  # the car starts on the enlarged track, at its start, and drives off cleanly
+        big.reset(seed=seed)
+        sim = big.unwrapped
+        x, y = sim.car.body.position
+        sx, sy, _ = sim.track.start_pose
+        assert abs(sim.track.project(x, y)[2]) < 1.0 and np.hypot(x - sx, y - sy) < 1.0
+        assert not any(big.step(np.array([0.0, 0.5], np.float32))[2] for _ in range(20))

@@ -1,0 +1,43 @@
+"""``observe_motion``: the yaw rate, sideways velocity and last command in the observation."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import drivesim
+
+from drivesim import observation_settings
+from drivesim.env import MOTION_DIMS
+
+
+def test_off_by_default_and_on_it_appends_four_readings_and_changes_nothing_else():
+    plain = gym.make("drivesim/Track-v0", track="oval")
+    rich = gym.make("drivesim/Track-v0", track="oval", observe_motion=True)
+    assert rich.observation_space.shape == (plain.observation_space.shape[0] + MOTION_DIMS,)
+    o1, _ = plain.reset(seed=0)
+    o2, _ = rich.reset(seed=0)
+    assert np.array_equal(o1, o2[:-MOTION_DIMS]) and not o2[-MOTION_DIMS:].any()  # at rest, nothing commanded yet
+    for k in range(45):  # the same world: the same readings and rewards, step for step
+        action = np.array([0.3 if k > 30 else 0.0, 1.0], np.float32)
+        s1, s2 = plain.step(action), rich.step(action)
+        assert np.array_equal(s1[0], s2[0][:-MOTION_DIMS]) and s1[1:4] == s2[1:4]
+        assert rich.observation_space.contains(s2[0])
+    yaw, side, steer, throttle = s2[0][-MOTION_DIMS:]
+    assert yaw > 0.05 and side > 0 and steer == pytest.approx(0.3) and throttle == pytest.approx(1.0)  # turning left
+
+
+def test_the_last_command_is_the_one_sent_not_the_delayed_one_applied():
+    env = gym.make("drivesim/Track-v0", track="oval", observe_motion=True, action_delay=3)
+    env.reset(seed=0)
+    obs = env.step(np.array([-0.5, 0.7], np.float32))[0]
+    assert obs[-2:] == pytest.approx([-0.5, 0.7]) and env.unwrapped.car.throttle == 0.0  # still in the delay
+
+
+def test_observation_settings_picks_the_readings_that_are_on():
+    assert observation_settings({"observe_motion": True, "ray_hit_info": False, "friction": 0.5}) == {"observe_motion": True}
+    assert observation_settings({}) == {}
+
+
+def test_multicar_refuses_it_naming_the_setting():
+    with pytest.raises(ValueError, match="observe_motion"):
+        drivesim.parallel_env(num_cars=2, track="oval", observe_motion=True)
