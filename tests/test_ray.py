@@ -152,6 +152,7 @@ def test_regress_on_ray_gives_the_local_metrics_and_hashes(ray_session, tmp_path
 
 
 def test_eval_and_heldout_trials_on_ray_match_local(ray_session, tmp_path, capsys):
+    from drivesim import observation_settings
     from drivesim.evaluation import heldout_tracks, lap_trials
 
     run = tmp_path / "cartpole"
@@ -169,6 +170,6 @@ def test_eval_and_heldout_trials_on_ray_match_local(ray_session, tmp_path, capsy
     assert main(["eval", "--checkpoint", str(run), "--episodes", "1", "--track-set", "test"]) == 2
     assert "apply to drivesim envs only" in capsys.readouterr().err
     policy = agents.load_policy(resolve_checkpoint("pretrained"))
-    tracks, kwargs = heldout_tracks(3), {"max_steps": 150}
+    tracks, kwargs = heldout_tracks(3), {"max_steps": 150, **observation_settings(policy.env_kwargs)}
     on_ray = [t.to_dict() for t in ray_session.lap_trials(policy, tracks, "drivesim/Track-v0", kwargs)]
     assert on_ray == [t.to_dict() for t in lap_trials(lambda env: policy, tracks, **kwargs)]
