@@ -43,7 +43,8 @@ _KIND = {k: j for j, k in enumerate(CONTACT_KINDS)}
 
 def is_fast(env) -> bool:
     """True when this episode of ``env`` (a DriveEnv just reset) runs on the fast path."""
-    return (FAST_PATH_AVAILABLE and env.fleet is None and not env.config.ray_hit_info and env._sensor_noise == 0.0
+    return (FAST_PATH_AVAILABLE and env.fleet is None and not env.config.ray_hit_info and not env.config.observe_motion
+            and env._sensor_noise == 0.0
             and env._sensor_dropout == 0.0 and env._delayed is None and env.render_mode is None)
 
 

@@ -65,6 +65,7 @@ def test_make_vec_returns_the_batched_env_with_same_step_autoreset():
     ("drivesim/Track-v0", {"obstacles": [{"s": 60.0, "offset": 2.0, "length": 2.0, "width": 2.0}]}, 250),
     ("drivesim/RandomTrack-v0", {"randomize": "full", "max_steps": 100}, 250),
     ("drivesim/Track-v0", {"traffic": 4, "ray_hit_info": True, "max_steps": 120}, 200),
+    ("drivesim/RandomTrack-v0", {"observe_motion": True, "max_steps": 80}, 250),
     ("drivesim/RandomTrack-v0", {"randomize": {"base": "full", "track_scale": [1, 2]}, "observe_motion": True,
                                  "max_steps": 100}, 250),
 ])
