@@ -68,6 +68,10 @@ def add_train_parser(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs (CSV only)")
     p.add_argument("--show-config", action="store_true", help="print the resolved config and exit")
+    p.add_argument("--init-from", metavar="CHECKPOINT",
+                   help="start from this checkpoint's networks, normalisation and optimiser state instead of fresh ones "
+                        "(same algorithm and spaces; its config is the base that --config/--set change): a new run with "
+                        "its own seed, budget and env settings, e.g. a randomised world after a plain one")
     p.add_argument("--heldout", type=int, default=0, metavar="N",
                    help="drivesim envs: every --eval-every steps, drive N held-out generated tracks (never trained on), "
                         "log lap completion to heldout.csv and TensorBoard, and keep the best checkpoint as best.pt")
@@ -90,7 +94,8 @@ def run_train(args) -> int:
         overrides = parse_overrides(args.set)
         if args.num_envs is not None:
             overrides["num_envs"] = args.num_envs
-        cfg, source = resolve_config(args.algo, args.env, args.config, overrides)
+        start = _initial_state(args, overrides) if args.init_from else None
+        cfg, source = start[1:] if start else resolve_config(args.algo, args.env, args.config, overrides)
     except agents.ConfigError as err:
         raise CLIError(str(err)) from None
     if args.show_config:
@@ -112,14 +117,43 @@ def run_train(args) -> int:
             result = agents.train(args.env, args.algo, seed=args.seed, steps=args.steps, episodes=args.episodes, out_dir=args.out,
                                   config=cfg, env_kwargs=env_kwargs, progress=not args.no_progress,
                                   tensorboard=not args.no_tensorboard, callback=evaluator, callback_every=args.eval_every,
-                                  make_collector=make_collector)
-        except agents.ConfigError as err:
+                                  make_collector=make_collector, resume_from=start[0] if start else None)
+        except (agents.ConfigError, agents.CheckpointError) as err:
             raise CLIError(str(err)) from None
         finally:
             if evaluator is not None:
                 evaluator.close()
     _summary(result)
     return 0
+
+
+def _initial_state(args, overrides: dict):
+    """--init-from: ``(RunState, config, source)`` of a fresh run (its seed, no steps done) that
+    starts from the checkpoint's agent; the config is the checkpoint's, then --config, then --set."""
+    import agents
+    from agents.algorithms import make_agent
+    from agents.checkpoint import space_from_spec
+    from agents.config import load_toml, make_config
+    from agents.train import RunState
+
+    from drivesim_cli.checkpoints import resolve_checkpoint
+
+    path = resolve_checkpoint(args.init_from)
+    try:
+        ckpt = agents.load_checkpoint(path)
+    except agents.CheckpointError as err:
+        raise CLIError(f"--init-from: {err}") from None
+    if ckpt["algo"] != args.algo:
+        raise CLIError(f"--init-from {args.init_from}: a checkpoint of {ckpt['algo']!r}, not of --algo {args.algo!r}")
+    cfg = make_config(args.algo, {**ckpt["config"], **(load_toml(args.config) if args.config else {}), **overrides})
+    obs_space, act_space = space_from_spec(ckpt["observation_space"]), space_from_spec(ckpt["action_space"])
+    try:  # the networks the config makes must take the checkpoint's weights
+        make_agent(args.algo, cfg, obs_space, act_space).load_state_dict(ckpt["agent"])
+    except (RuntimeError, KeyError, ValueError) as err:
+        raise CLIError(f"--init-from {args.init_from}: its weights do not fit this config: {str(err).splitlines()[0]}") from None
+    state = RunState(seed=args.seed, agent=ckpt["agent"], env_id=ckpt["env_id"], observation_space=obs_space,
+                     action_space=act_space)
+    return state, cfg, f"checkpoint {path.name} (--init-from)" + (" + overrides" if overrides or args.config else "")
 
 
 def _echo(args):

@@ -168,3 +168,42 @@ def test_resume_heldout_extends_heldout_csv_and_best(tmp_path, capsys):
     # without --heldout, resume says that heldout.csv is not extended
     code, _, err = run(capsys, "resume", "--out", str(out), "--steps", "64", "--no-progress", "--no-tensorboard")
     assert code == 0 and "without --heldout" in err
+
+
+def test_init_from_starts_a_new_run_from_a_checkpoints_weights(finished_run, tmp_path, capsys):
+    start = torch.load(finished_run / "checkpoint.pt", weights_only=True)
+    out = tmp_path / "warm"
+    code, _, err = run(capsys, *train(out, "--init-from", str(finished_run / "checkpoint.pt"), "--seed", "3", steps="256"))
+    assert code == 0, err
+    assert "--init-from" in err  # the config's source
+    warm = torch.load(out / "checkpoint.pt", weights_only=True)
+    assert warm["counters"]["steps"] == 256 and warm["counters"]["seed"] == 3  # a new run: its own budget and seed
+    assert warm["config"]["hidden_sizes"] == start["config"]["hidden_sizes"]
+    before, after = start["agent"]["actor"], warm["agent"]["actor"]
+    assert set(before) == set(after) and any(not torch.equal(before[k], after[k]) for k in before)  # trained on
+    # a fresh run from the same seed does not start where the checkpoint stood
+    fresh = tmp_path / "fresh"
+    assert main(train(fresh, "--seed", "3", steps="256")) == 0
+    first = next(iter(before))
+    assert not torch.equal(torch.load(fresh / "checkpoint.pt", weights_only=True)["agent"]["actor"][first], after[first])
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--set", "hidden_sizes=[8]"], "do not fit this config"),
+    (["--algo", "hybrid"], "a checkpoint of 'ppo'"),
+])
+def test_init_from_a_checkpoint_that_does_not_fit_is_a_clear_error(finished_run, tmp_path, capsys, extra, message):
+    argv = train(tmp_path / "x", "--init-from", str(finished_run / "checkpoint.pt"))
+    if extra[0] == "--algo":
+        argv[argv.index("--algo") + 1] = "hybrid"
+    else:
+        argv += extra
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and message in err and not (tmp_path / "x").exists()
+
+
+def test_init_from_into_an_env_of_other_spaces_is_a_clear_error(finished_run, tmp_path, capsys):
+    argv = train(tmp_path / "x", "--init-from", str(finished_run / "checkpoint.pt"))
+    argv[argv.index("--env") + 1] = "Acrobot-v1"
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and "does not match" in err
