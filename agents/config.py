@@ -124,7 +124,7 @@ class BatchedConfig(CommonConfig):
     ent_coef: float = _f(0.0, "Entropy bonus coefficient.")
     vf_coef: float = _f(0.5, "Critic loss coefficient.")
     target_kl: float = _f(0.0, "Stop the epochs of an update early when approx KL exceeds this (0 disables).")
-    collection: str = _f("sequential", "'sequential': collect a rollout, then learn from it. 'overlapped': a collector process collects the next rollout with the policy before this update while this process learns (both cores; one rollout of policy lag, the ratios against the policy that collected; reproducible too, but another run than 'sequential'); local collectors only (see agents/pipeline.py).", ("sequential", "overlapped"))
+    collection: str = _f("sequential", "'sequential': collect a rollout, then learn from it. 'overlapped': a collector process collects the next rollout with the policy before this update while this process learns (both cores; one rollout of policy lag, the ratios against the policy that collected; reproducible too, but another run than 'sequential'; it pays only with an idle second core); local collectors only (see agents/pipeline.py).", ("sequential", "overlapped"))
 
     def validate(self) -> None:
         super().validate()

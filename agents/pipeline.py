@@ -1,6 +1,8 @@
 """Collecting while learning (config ``collection = "overlapped"``): a collector process steps
 the envs with the policy of the previous update while this process learns, so that the two
-use both cores.
+use both cores. It pays only where the second core is idle: where the cores are shared (as
+the benchmarks' machine's are, per session) the two processes split one share and add their
+own costs, and the sequential loop is faster (bench/RESULTS.md); no preset sets it.
 
     learner (this process)               collector process (its own copy of the policy)
                                          R_0 with theta_0

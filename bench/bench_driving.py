@@ -10,9 +10,19 @@ target at the first evaluation with at least ``--target`` completion; its wall t
 training time up to then, evaluation excluded, for every learner alike. SB3 PPO uses the
 same rollout and optimiser settings as the presets (8 envs x 128 steps, 10 epochs of 256,
 lr 1e-4 linear, gamma 0.995, GAE 0.95, clip 0.2, initial action std e^-1) with ``VecNormalize`` for the observations,
-since this project's agents normalise observations too. One torch thread each.
+since this project's agents normalise observations too. One torch thread each (the driving
+presets collect in a second process while they learn: agents/pipeline.py).
+
+Issue 12's targets: ``--within 60`` counts the runs that reach the target within 60 s of
+training time, and every run's throughput (env steps per training second, evaluation
+excluded, over the whole run) is compared with SB3 PPO's of the same seed, run next to it.
+``--stop-at-target`` ends a run at its first evaluation at the target, ``--max-train-seconds``
+once its training time passes that, and ``--sb3-steps`` gives SB3 its own budget (its
+throughput needs no run to the target); the load average is recorded with every run.
 
     python bench/bench_driving.py --seeds 3 --steps 800000 --json bench/results/driving.json --plot bench/results/driving.png
+    python bench/bench_driving.py --seeds 3 --steps 800000 --learners hybrid,sb3-ppo --stop-at-target \
+        --max-train-seconds 150 --sb3-steps 150000 --within 60 --json bench/results/driving_fast.json
 """
 
 from __future__ import annotations
@@ -20,9 +30,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,16 +61,37 @@ def _record(evals: list, steps: int, train_s: float, trials, reference) -> dict:
     return row
 
 
-def run_ours(algo: str, seed: int, steps: int, every: int, tracks, reference, target: float) -> dict:
+@dataclass(frozen=True)
+class Stop:
+    """When a run ends before its step budget: at its first evaluation at the target
+    (`at_target`), or once its training time passes `train_seconds`."""
+
+    target: float
+    at_target: bool = False
+    train_seconds: float | None = None
+
+    def __call__(self, completion: float, train_seconds: float) -> bool:
+        return (self.at_target and completion >= self.target) or (self.train_seconds is not None and train_seconds >= self.train_seconds)
+
+
+def _run_record(learner: str, seed: int, evals: list, steps: int, train_s: float, load: tuple, target: float) -> dict:
+    return {"learner": learner, "seed": seed, "evals": evals, "steps": steps, "train_seconds": round(train_s, 2),
+            "throughput": round(steps / train_s, 1), "load_average": [round(x, 2) for x in (*load, *os.getloadavg())],
+            **_reached(evals, target)}
+
+
+def run_ours(algo: str, seed: int, steps: int, every: int, tracks, reference, stop: Stop, overrides: dict | None = None) -> dict:
     evals: list = []
+    load = os.getloadavg()
 
     def cb(state):
         pol = state.policy()
-        _record(evals, state.steps, state.train_seconds, lap_trials(lambda env: pol, tracks), reference)
-        return False
+        row = _record(evals, state.steps, state.train_seconds, lap_trials(lambda env: pol, tracks), reference)
+        return stop(row["completion"], state.train_seconds)
 
-    agents.train(ENV, algo, seed=seed, steps=steps, progress=False, tensorboard=False, callback=cb, callback_every=every)
-    return {"learner": algo, "seed": seed, "evals": evals, **_reached(evals, target)}
+    r = agents.train(ENV, algo, seed=seed, steps=steps, progress=False, tensorboard=False, callback=cb, callback_every=every,
+                     overrides=overrides)
+    return _run_record(algo, seed, evals, r.steps, r.train_seconds, load, stop.target)
 
 
 def sb3_ppo(seed: int, env_kwargs: dict | None = None, n_envs: int = 8):
@@ -76,22 +109,24 @@ def sb3_ppo(seed: int, env_kwargs: dict | None = None, n_envs: int = 8):
     return model, venv
 
 
-def run_sb3(seed: int, steps: int, every: int, tracks, reference, target: float) -> dict:
+def run_sb3(seed: int, steps: int, every: int, tracks, reference, stop: Stop) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
 
     model, venv = sb3_ppo(seed)
     evals: list = []
+    load = os.getloadavg()
 
     class Evaluate(BaseCallback):
         def __init__(self):
             super().__init__()
-            self.next_eval, self.train_s, self.t0 = every, 0.0, time.perf_counter()
+            self.next_eval, self.train_s, self.t0, self.stop, self.steps = every, 0.0, time.perf_counter(), False, 0
 
         def _on_step(self) -> bool:
-            return True
+            return not self.stop
 
-        def _on_rollout_end(self) -> None:
+        def _on_rollout_end(self) -> None:  # SB3 calls it after collecting, before learning from the rollout
             self.train_s += time.perf_counter() - self.t0
+            self.steps = self.num_timesteps
             if self.num_timesteps >= self.next_eval:
                 self.next_eval += every
                 obs_rms = venv.obs_rms
@@ -100,12 +135,16 @@ def run_sb3(seed: int, steps: int, every: int, tracks, reference, target: float)
                     norm = np.clip((obs - obs_rms.mean) / np.sqrt(obs_rms.var + venv.epsilon), -venv.clip_obs, venv.clip_obs)
                     return model.predict(norm.astype(np.float32), deterministic=True)[0]
 
-                _record(evals, self.num_timesteps, self.train_s, lap_trials(lambda env: policy, tracks), reference)
+                row = _record(evals, self.num_timesteps, self.train_s, lap_trials(lambda env: policy, tracks), reference)
+                self.stop = stop(row["completion"], self.train_s)
+            self.stop |= stop.train_seconds is not None and self.train_s >= stop.train_seconds
             self.t0 = time.perf_counter()
 
-    model.learn(total_timesteps=steps, callback=Evaluate())
+    callback = Evaluate()
+    model.learn(total_timesteps=steps, callback=callback)
     venv.close()
-    return {"learner": "sb3-ppo", "seed": seed, "evals": evals, **_reached(evals, target)}
+    # the steps and time up to the last rollout's end: its update is not counted (in SB3's favour)
+    return _run_record("sb3-ppo", seed, evals, callback.steps, callback.train_s, load, stop.target)
 
 
 def _reached(evals: list, target: float) -> dict:
@@ -158,6 +197,12 @@ def main() -> None:
     ap.add_argument("--heldout", type=int, default=20)
     ap.add_argument("--target", type=float, default=0.9, help="held-out clean-lap completion to reach")
     ap.add_argument("--learners", default="hybrid,ppo,sb3-ppo")
+    ap.add_argument("--stop-at-target", action="store_true", help="end a run at its first evaluation at the target")
+    ap.add_argument("--max-train-seconds", type=float, help="end a run once its training time passes this")
+    ap.add_argument("--sb3-steps", type=int, help="SB3 PPO's env-step budget (default --steps)")
+    ap.add_argument("--set", type=json.loads, default=None, metavar="JSON",
+                    help="config overrides of this project's learners, e.g. '{\"collection\": \"sequential\"}'")
+    ap.add_argument("--within", type=float, default=60.0, help="count the runs reaching the target within this many training seconds")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path, help="write the completion-against-wall-time curves here (PNG)")
     ap.add_argument("--replot", type=Path, metavar="JSON", help="only redraw --plot from a results file")
@@ -174,25 +219,36 @@ def main() -> None:
     print(f"reference driver: {ref['completion']:.0%} clean laps, mean lap {ref['mean_lap_time']:.2f} s "
           f"({time.perf_counter() - t:.1f} s)", flush=True)
     runs = []
+    stop = Stop(args.target, args.stop_at_target, args.max_train_seconds)
     for seed in range(args.seed_start, args.seed_start + args.seeds):  # seed-major, so that the machine's load falls on every learner alike
         for learner in args.learners.split(","):
             print(f"{learner} seed {seed}", flush=True)
             if learner == "sb3-ppo":
-                runs.append(run_sb3(seed, args.steps, args.eval_every, tracks, reference, args.target))
+                runs.append(run_sb3(seed, args.sb3_steps or args.steps, args.eval_every, tracks, reference, stop))
             else:
-                runs.append(run_ours(learner, seed, args.steps, args.eval_every, tracks, reference, args.target))
+                runs.append(run_ours(learner, seed, args.steps, args.eval_every, tracks, reference, stop, args.set))
+            print(f"    {runs[-1]['steps']:,} steps in {runs[-1]['train_seconds']} s of training: {runs[-1]['throughput']:,.0f} "
+                  f"steps/s; load average {runs[-1]['load_average']}", flush=True)
             if args.json:  # partial results survive an interrupted benchmark
                 args.json.parent.mkdir(parents=True, exist_ok=True)
                 args.json.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()},
                                                  "reference": ref, "runs": runs}, indent=2))
-    print(f"\n{'learner':8s} {'reached':>8s} {'median steps':>13s} {'median s':>9s} {'lap/ref':>8s}")
+    print(f"\n{'learner':8s} {'reached':>8s} {f'in {args.within:g} s':>8s} {'median steps':>13s} {'median s':>9s} "
+          f"{'lap/ref':>8s} {'steps/s':>8s}")
     by = {}
     for r in runs:
         by.setdefault(r["learner"], []).append(r)
     for learner, rs in by.items():
         n = sum(r["reached"] for r in rs)
-        print(f"{learner:8s} {n:>5d}/{len(rs):<2d} {_median([r['steps_to_target'] for r in rs]) or '-':>13} "
-              f"{_median([r['seconds_to_target'] for r in rs]) or '-':>9} {_median([r['lap_time_ratio_at_target'] for r in rs]) or '-':>8}")
+        fast = sum(r["reached"] and r["seconds_to_target"] <= args.within for r in rs)
+        print(f"{learner:8s} {n:>5d}/{len(rs):<2d} {fast:>5d}/{len(rs):<2d} {_median([r['steps_to_target'] for r in rs]) or '-':>13} "
+              f"{_median([r['seconds_to_target'] for r in rs]) or '-':>9} {_median([r['lap_time_ratio_at_target'] for r in rs]) or '-':>8} "
+              f"{_median([r['throughput'] for r in rs]):>8,.0f}")
+    for learner in by:
+        if learner != "sb3-ppo" and "sb3-ppo" in by:  # per seed: the two ran next to each other, under the same load
+            sb3 = {r["seed"]: r["throughput"] for r in by["sb3-ppo"]}
+            ratios = [r["throughput"] / sb3[r["seed"]] for r in by[learner] if r["seed"] in sb3]
+            print(f"{learner} / SB3 PPO throughput, per seed: {', '.join(f'{x:.2f}' for x in ratios)} (median {_median(ratios):.2f})")
     if args.plot:
         plot(runs, ref, args.target, args.plot)
     hyb, sb3 = _median([r["seconds_to_target"] for r in by.get("hybrid", [])]), _median([r["seconds_to_target"] for r in by.get("sb3-ppo", [])])

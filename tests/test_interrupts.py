@@ -24,7 +24,7 @@ import gymnasium as gym
 import pytest
 
 import agents
-import agents.pipeline
+import drivesim.batched
 import drivesim.env
 from drivesim_cli import main
 
@@ -115,7 +115,7 @@ COMMANDS = {"train": setup_train, "resume": setup_resume, "render": setup_render
 # the method whose N-th call is where the command is interrupted: mid-training, mid-video, mid-suite
 HOOKS = {"train": (gym.vector.SyncVectorEnv, "step", 20), "resume": (gym.vector.SyncVectorEnv, "step", 20),
          "render": (drivesim.env.DriveEnv, "step", 30), "regress": (drivesim.env.DriveEnv, "step", 300),
-         "quickstart": (agents.pipeline.OverlappedCollector, "collect", 2)}  # the driving preset steps its envs in a collector process
+         "quickstart": (drivesim.batched.DriveVectorEnv, "step", 40)}  # the driving preset's batched env
 
 
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM", "crash"])

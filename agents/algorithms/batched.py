@@ -143,9 +143,11 @@ class BatchedAgent(Agent):
         if self.standardize_multiplier and len(m) > 1:
             m = (m - m.mean()) / (m.std() + 1e-8)
         pg_loss = self.policy_loss(logp, mb["logp_old"], m, clip_eps)
-        entropy = d.entropy().mean()
+        with torch.set_grad_enabled(cfg.ent_coef != 0):  # without a bonus the entropy is only logged
+            entropy = d.entropy().mean()
         v_loss = self.value_loss(self.critic_prediction(mb["obs"], mb["actions"]), mb["returns"], mb["pred_old"], clip_eps)
-        loss = pg_loss - cfg.ent_coef * entropy + cfg.vf_coef * v_loss
+        # pg - 0 * entropy is pg exactly, and its gradient adds -0.0: the same numbers without it
+        loss = (pg_loss - cfg.ent_coef * entropy if cfg.ent_coef != 0 else pg_loss) + cfg.vf_coef * v_loss
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
         if cfg.max_grad_norm > 0:
