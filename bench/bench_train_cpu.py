@@ -1,0 +1,113 @@
+"""What a training step costs, in CPU and in wall time: the driving preset (``hybrid`` on
+``drivesim/RandomTrack-v0``) collecting and learning in turn (``collection = "sequential"``)
+and collecting in a second process while learning (``"overlapped"``), against SB3 PPO with
+the same rollout shape (bench/bench_driving.py's), in the same run, one after the other.
+
+Each learner trains ``--warmup`` steps first (process start, numba's cache, the first
+tracks), then ``--steps`` more; the figures are per 1,024 env steps (one rollout) over those:
+CPU seconds of the learner process and of the collector process (read from /proc), and wall
+time. On a machine whose CPU is shared out per session (Linux autogroup), CPU per step is
+what sets the speed; with an idle second core, the overlapped wall time is about the larger
+of the two processes' CPU.
+
+    python bench/bench_train_cpu.py --steps 40960 --rounds 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import agents  # noqa: E402
+import drivesim  # noqa: E402,F401  (registers the ids)
+from agents import pipeline  # noqa: E402
+
+train_module = importlib.import_module("agents.train")  # the module (agents.train is also the function)
+
+ENV = "drivesim/RandomTrack-v0"
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def process_cpu(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def ours(collection: str, warmup: int, steps: int) -> dict:
+    marks = []
+    made = {}
+    real_init = train_module._Run.__init__
+
+    def init(self, *args, **kwargs):
+        real_init(self, *args, **kwargs)
+        made["collector"] = self.collector
+
+    def mark(state):
+        col = made["collector"]
+        child = process_cpu(col._process.pid) if isinstance(col, pipeline.OverlappedCollector) else 0.0
+        marks.append((state.steps, time.process_time(), child, time.perf_counter()))
+
+    train_module._Run.__init__ = init
+    try:
+        agents.train(ENV, "hybrid", seed=0, steps=warmup + steps, progress=False, tensorboard=False,
+                     overrides={"collection": collection}, callback=mark, callback_every=warmup)
+    finally:
+        train_module._Run.__init__ = real_init
+    (s0, p0, c0, w0), (s1, p1, c1, w1) = marks[0], marks[-1]
+    n = (s1 - s0) / 1024
+    return {"learner_cpu": (p1 - p0) / n, "collector_cpu": (c1 - c0) / n, "wall": (w1 - w0) / n}
+
+
+def sb3(warmup: int, steps: int) -> dict:
+    from bench_driving import sb3_ppo
+
+    model, venv = sb3_ppo(0)
+    model.learn(total_timesteps=warmup)
+    p0, w0 = time.process_time(), time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    n = steps / 1024
+    venv.close()
+    return {"learner_cpu": (time.process_time() - p0) / n, "collector_cpu": 0.0, "wall": (time.perf_counter() - w0) / n}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=40_960)
+    ap.add_argument("--warmup", type=int, default=10_240)
+    ap.add_argument("--rounds", type=int, default=1, help="repeat the three learners this many times")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    autogroup = Path("/proc/sys/kernel/sched_autogroup_enabled")
+    print(f"autogroup scheduling: {autogroup.read_text().strip() if autogroup.exists() else 'n/a'}; "
+          f"{os.cpu_count()} cores", flush=True)
+    print(f"{'learner':22s} {'learner CPU ms':>15s} {'collector CPU ms':>17s} {'total CPU ms':>13s} {'wall ms':>8s}  "
+          f"(per 1,024 steps)  load average")
+    for _ in range(args.rounds):
+        rows = {}
+        for name, run in (("hybrid sequential", lambda: ours("sequential", args.warmup, args.steps)),
+                          ("hybrid overlapped", lambda: ours("overlapped", args.warmup, args.steps)),
+                          ("sb3-ppo", lambda: sb3(args.warmup, args.steps))):
+            r = rows[name] = run()
+            total = r["learner_cpu"] + r["collector_cpu"]
+            print(f"{name:22s} {1000 * r['learner_cpu']:15.0f} {1000 * r['collector_cpu']:17.0f} {1000 * total:13.0f} "
+                  f"{1000 * r['wall']:8.0f}  {os.getloadavg()[0]:.1f}", flush=True)
+        base = rows["sb3-ppo"]
+        for name in ("hybrid sequential", "hybrid overlapped"):
+            r = rows[name]
+            idle = (f"; if the second core were idle (wall = the larger process's CPU, computed, not measured): "
+                    f"{base['learner_cpu'] / max(r['learner_cpu'], r['collector_cpu']):.2f}x") if r["collector_cpu"] else ""
+            print(f"  {name} against SB3 PPO: {base['learner_cpu'] / (r['learner_cpu'] + r['collector_cpu']):.2f}x less CPU "
+                  f"per step, {base['wall'] / r['wall']:.2f}x the wall-clock speed{idle}")
+
+
+if __name__ == "__main__":
+    main()
