@@ -8,9 +8,10 @@ env, which is what keeps the trajectories bitwise equal), every ray, the clearan
 reward, episode end and observation. The per-sub-env Python left per step is reading the
 contact counters that Chipmunk's callbacks update.
 
-A sub-env is fast for an episode when it has no traffic, no sensor noise or dropout, no
-actuator delay, no ray hit info and no rendering (the settings drawn at its reset decide);
-the others are stepped by ``DriveEnv.step`` itself. The rare cases the kernels leave to the
+A sub-env is fast for an episode when it has no traffic, no ray hit info and no rendering
+(the settings drawn at its reset decide; an actuator delay and sensor noise or dropout go
+through the env's own ``_delay`` and ``_noisy``, with its random stream); the others are
+stepped by ``DriveEnv.step`` itself. The rare cases the kernels leave to the
 env (a non-finite state, a car off the track, a projection that lost its segment, a tie in
 the nearest-wall query) are finished by the env's own code for that sub-env: its state is
 written back to its objects (:meth:`BatchCore.push`), ``DriveEnv._finish_step`` runs, and the
@@ -44,8 +45,7 @@ _KIND = {k: j for j, k in enumerate(CONTACT_KINDS)}
 def is_fast(env) -> bool:
     """True when this episode of ``env`` (a DriveEnv just reset) runs on the fast path."""
     return (FAST_PATH_AVAILABLE and env.fleet is None and not env.config.ray_hit_info and not env.config.observe_motion
-            and env._sensor_noise == 0.0
-            and env._sensor_dropout == 0.0 and env._delayed is None and env.render_mode is None)
+            and env.render_mode is None)
 
 
 def _addr(cdata) -> int:
@@ -184,6 +184,8 @@ class BatchCore:
         self.lap_times: list[list[float]] = [[] for _ in range(n)]
         self._worlds: list = [None] * n
         self._fresh: set[int] = set()
+        self._delayed: list[int] = []  # fast sub-envs with an actuator delay, and with sensor noise or dropout
+        self._noisy: list[int] = []
         self._hit_envs: list[int] = []
         self._rand_info: dict = {}
         self._round_time = np.array([0.0])
@@ -228,6 +230,9 @@ class BatchCore:
         self.fast_idx = np.flatnonzero(self.fast)
         self._fast_list = self.fast_idx.tolist()
         self._fast_contacts = [self.envs[j].contacts for j in self._fast_list]
+        fast_envs = [(j, self.envs[j]) for j in self._fast_list]
+        self._delayed = [j for j, e in fast_envs if e._delayed is not None]
+        self._noisy = [j for j, e in fast_envs if e._sensor_noise > 0.0 or e._sensor_dropout > 0.0]
         self.flags[i] = 0
         self.track_names[i] = env.track.name
         self.friction[i] = env.car.friction
@@ -289,6 +294,8 @@ class BatchCore:
         for i in self._hit_envs:  # DriveEnv.step clears the contacts begun in the last step
             envs[i].contacts.clear()
         ctrl, hits, touching, flags = self.ctrl, self.hits, self.touching, self.flags
+        for i in self._delayed:  # action_delay: the controls given that many steps ago
+            controls[i] = envs[i]._delay(float(controls[i, 0]), float(controls[i, 1]))
         K.physics(idx, controls, self.substeps, self.dt, self.ptrs, self.state, self.out, self.consts, ctrl)
         if self._fresh:
             for i in self._fresh:  # what pymunk's Space.step does after its first step of an episode
@@ -306,6 +313,10 @@ class BatchCore:
         K.cast_rays(idx, self.state, self.dirs, self.config.ray_range, self.geo, self.frac)
         n_flagged, n_laps = K.step_tail(idx, self.state, self.geo, self.params, self.cfg, self.prog_i, self.prog_f, hits,
                                         touching, self.frac, ctrl, obs, rewards, term, trunc, flags)
+        for i in self._noisy:  # sensor noise and dropout, drawn as DriveEnv._observe draws them
+            if not flags[i]:
+                self.frac[i] = envs[i]._noisy(self.frac[i].copy())
+                obs[i, : self.frac.shape[1]] = self.frac[i]
         if K.clearance(idx, self.state, self.geo, self.params, self.p.length, self.p.width, self.clear, self.ties, hits,
                        flags):
             for i in np.flatnonzero(self.ties).tolist():  # Chipmunk's tree order decides an exact tie

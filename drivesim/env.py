@@ -303,9 +303,7 @@ class DriveEnv(gym.Env):
             raise RuntimeError("drivesim: call reset() before step() (the episode has ended or not begun)")
         steer, throttle = _check_action(action)
         self._last_command = (steer, throttle)
-        if self._delayed is not None:
-            self._delayed.append((steer, throttle))
-            steer, throttle = self._delayed.popleft()
+        steer, throttle = self._delay(steer, throttle)
         car = self.car
         car.steer_cmd = steer
         car.throttle = throttle
@@ -322,6 +320,14 @@ class DriveEnv(gym.Env):
                 car.substep(dt)
             fleet.sync()
         return self._finish_step(*car.read_state())
+
+    def _delay(self, steer: float, throttle: float) -> tuple[float, float]:
+        """The controls that take effect now: these, or with ``action_delay`` the ones given that
+        many steps ago (zeros before the first arrive)."""
+        if self._delayed is None:
+            return steer, throttle
+        self._delayed.append((steer, throttle))
+        return self._delayed.popleft()
 
     def _finish_step(self, x: float, y: float, ang: float, speed: float):
         """The step after the physics, from the car's new ``(x, y, heading, speed)``: progress,
@@ -396,18 +402,8 @@ class DriveEnv(gym.Env):
             arr, kinds = sensor.cast_with_kinds(x, y, ang, cfg.ray_hit_info)
             details = self._ray_cars(x, y, ang, arr, kinds)
             rays = arr.tolist()
-        r = cfg.ray_range
-        noise, dropout = self._sensor_noise, self._sensor_dropout
-        if noise > 0.0 or dropout > 0.0:
-            arr = np.asarray(rays)
-            if noise > 0.0:
-                arr = np.clip(arr + self.np_random.normal(0.0, noise / r, arr.shape), 0.0, 1.0)
-            if dropout > 0.0:
-                dropped = self.np_random.random(arr.shape) < dropout
-                arr = np.where(dropped, 1.0, arr)
-                if details is not None:
-                    details[:, dropped] = 0.0
-            rays = arr.tolist()
+        if self._sensor_noise > 0.0 or self._sensor_dropout > 0.0:
+            rays = self._noisy(np.asarray(rays), details).tolist()
         self.last_rays = rays
         obs = car_observation(rays, speed, self.car.steer, ang - self.progress.track_heading, self.car.p)
         if cfg.ray_hit_info:
@@ -425,6 +421,19 @@ class DriveEnv(gym.Env):
         side = -vx * math.sin(ang) + vy * math.cos(ang)  # + = sliding to the left
         out = np.array([body.angular_velocity / MOTION_YAW_RATE, side / MOTION_SIDE_SPEED, *self._last_command])
         return np.clip(out, -1.0, 1.0).astype(np.float32)
+
+    def _noisy(self, arr: np.ndarray, details: np.ndarray | None = None) -> np.ndarray:
+        """The ray readings ``arr`` (fractions) with this episode's sensor noise and dropout, drawn
+        from ``self.np_random`` (a dropped ray reads 1 and its ``details`` 0)."""
+        noise, dropout = self._sensor_noise, self._sensor_dropout
+        if noise > 0.0:
+            arr = np.clip(arr + self.np_random.normal(0.0, noise / self.config.ray_range, arr.shape), 0.0, 1.0)
+        if dropout > 0.0:
+            dropped = self.np_random.random(arr.shape) < dropout
+            arr = np.where(dropped, 1.0, arr)
+            if details is not None:
+                details[:, dropped] = 0.0
+        return arr
 
     def _ray_cars(self, x: float, y: float, ang: float, frac: np.ndarray, kinds: np.ndarray) -> np.ndarray | None:
         """Lower the rays' readings ``frac`` where a traffic car is nearer than the walls;

@@ -64,6 +64,7 @@ def test_make_vec_returns_the_batched_env_with_same_step_autoreset():
     ("drivesim/RandomTrack-v0", {"max_steps": 80}, 250),
     ("drivesim/Track-v0", {"obstacles": [{"s": 60.0, "offset": 2.0, "length": 2.0, "width": 2.0}]}, 250),
     ("drivesim/RandomTrack-v0", {"randomize": "full", "max_steps": 100}, 250),
+    ("drivesim/Track-v0", {"sensor_noise": 0.4, "sensor_dropout": 0.1, "action_delay": 2, "max_steps": 120}, 250),
     ("drivesim/Track-v0", {"traffic": 4, "ray_hit_info": True, "max_steps": 120}, 200),
     ("drivesim/RandomTrack-v0", {"observe_motion": True, "max_steps": 80}, 250),
     ("drivesim/RandomTrack-v0", {"randomize": {"base": "full", "track_scale": [1, 2]}, "observe_motion": True,
@@ -117,7 +118,11 @@ def test_fast_path_covers_plain_settings_and_leaves_the_others_to_the_env():
     plain = _batched("drivesim/Track-v0", 2)
     plain.reset(seed=0)
     assert plain.unwrapped._core.fast.all()
-    for kw in ({"traffic": 2}, {"sensor_noise": 0.1}, {"action_delay": 2}, {"ray_hit_info": True}, {"render_mode": "rgb_array"}):
+    for kw in ({"sensor_noise": 0.1, "sensor_dropout": 0.1}, {"action_delay": 2}):
+        envs = _batched("drivesim/Track-v0", 2, **kw)
+        envs.reset(seed=0)
+        assert envs.unwrapped._core.fast.all(), kw
+    for kw in ({"traffic": 2}, {"ray_hit_info": True}, {"render_mode": "rgb_array"}):
         envs = _batched("drivesim/Track-v0", 2, **kw)
         envs.reset(seed=0)
         assert not envs.unwrapped._core.fast.any(), kw
