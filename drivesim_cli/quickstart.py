@@ -162,6 +162,8 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
                         ("video", None if args.no_video else out / "lap.mp4"), ("TensorBoard", out / "run" / "tb")):
         if path is not None:
             print(f"  {label:18s} {path}")
+    print("this recipe trains on plain generated tracks; how such a driver fares on wet roads, with noisy sensors, "
+          "obstacles and traffic, and the robust-driver recipes tried so far: drivesim_cli/pretrained/README.md")
     return outputs
 
 
