@@ -113,6 +113,7 @@ class BatchedConfig(CommonConfig):
     """Fields shared by the rollout-based algorithms (hybrid, ppo)."""
 
     num_envs: int = _f(8, "Number of parallel environments (a Gymnasium vector env).")
+    normalize_reward: bool = _f(True, "Scale rewards by the running std of the discounted return (as SB3's VecNormalize). On by default for the rollout algorithms: without it the critic of an env whose returns are in the hundreds (Pendulum, MountainCar, Acrobot) never fits at the default lr (explained variance 0.00 vs 0.74-0.95 with it; bench/RESULTS.md, 'Defaults').")
     n_steps: int = _f(128, "Steps per env per rollout (rollout size = n_steps * num_envs).")
     n_epochs: int = _f(10, "Passes over each rollout.")
     batch_size: int = _f(256, "Minibatch size (samples per gradient step).")
@@ -135,6 +136,8 @@ class BatchedConfig(CommonConfig):
             raise ConfigError(f"config key 'gae_lambda': must be in [0, 1], got {self.gae_lambda!r}")
         if not 0 < self.clip_eps < 1:
             raise ConfigError(f"config key 'clip_eps': must be in (0, 1), got {self.clip_eps!r}")
+        if self.target_kl < 0:
+            raise ConfigError(f"config key 'target_kl': must be >= 0 (0 disables), got {self.target_kl!r}")
         if self.batch_size > self.n_steps * self.num_envs:
             raise ConfigError(f"config key 'batch_size': {self.batch_size} exceeds the rollout size n_steps * num_envs = {self.n_steps * self.num_envs}")
 
@@ -147,6 +150,8 @@ class HybridConfig(BatchedConfig):
 
     critic: str = _f("v", "'q' = action-value critic learned by SARSA TD(0) as in the paper; 'v' = state-value critic with GAE.", ("q", "v"))
     multiplier: str = _f("normalized", "What multiplies log clip(rho): 'q' = the action value (q_w(s,a), or the GAE return with critic 'v') as in eq. 21; 'q-v' = that minus V(s); 'normalized' = (q - V) normalised per minibatch.", ("q", "q-v", "normalized"))
+    skip_uninformative: bool = _f(True, "The collapse guard: a rollout in which every reward is the same and no episode terminated (only time limits: MountainCar-v0 or Acrobot-v1 before the goal is first reached, CartPole-v1 once every episode lasts) trains the critic only, not the actor. Its returns are all equal, so its advantages are only the critic's noise, which the normalised multiplier blows up to full-size steps, and eq. 21 has no term pulling the policy back (PPO's min has): measured, the policy's entropy random-walks down (1.10 -> 0.76 in 100k steps of a constant-reward env; PPO's stays at 0.95-1.0).")
+
 
 
 @dataclass
@@ -164,6 +169,17 @@ ALGORITHMS: tuple[str, ...] = tuple(CONFIG_CLASSES)
 """The algorithm names, the one list (exported as `agents.ALGORITHMS`)."""
 ONLINE_ALGORITHMS: tuple[str, ...] = tuple(a for a, cls in CONFIG_CLASSES.items() if issubclass(cls, ACConfig))
 """The algorithms that update once per env step (the slow ones per sample)."""
+
+
+ADDED_KEYS: dict[str, Any] = {"skip_uninformative": False}
+"""Keys added after checkpoints were already being saved, with the value that reproduces how
+such a checkpoint trained (a resumed or --init-from run goes on as it was)."""
+
+
+def saved_config(algo: str, saved: dict[str, Any]) -> CommonConfig:
+    """The config saved in a checkpoint, a key it predates taking its ADDED_KEYS value."""
+    known = {f.name for f in dataclasses.fields(config_class(algo))}
+    return make_config(algo, {**{k: v for k, v in ADDED_KEYS.items() if k in known}, **saved})
 
 
 def config_class(algo: str) -> type[CommonConfig]:
@@ -271,24 +287,14 @@ def preset_path(algo: str, env_id: str) -> Path | None:
     return path if path.is_file() else None
 
 
-def resolve_config(algo: str, env_id: str, config_file: str | Path | None = None, overrides: dict[str, Any] | None = None) -> tuple[CommonConfig, str]:
-    """Defaults <- (config file, or else the preset for env_id if any) <- overrides.
+def resolve_config(algo: str, env_id: str, config_file: str | Path | None = None, overrides: dict[str, Any] | None = None,
+                   **options: Any) -> tuple[CommonConfig, str]:
+    """Defaults <- (config file, or else the preset for env_id if any) <- overrides. Returns the
+    config and a short description of where it came from; `options` are those of
+    `agents.defaults.resolve` (use_preset, values), which also gives each key's origin."""
+    from .defaults import resolve
 
-    Returns the config and a short description of where it came from."""
-    config_class(algo)
-    values: dict[str, Any] = {}
-    if config_file is not None:
-        values.update(load_toml(config_file))
-        source = str(config_file)
-    elif (p := preset_path(algo, env_id)) is not None:
-        values.update(load_toml(p))
-        source = f"preset {p.name}"
-    else:
-        source = "defaults"
-    cfg = make_config(algo, values)
-    if overrides:
-        cfg = make_config(algo, overrides, base=cfg)
-        source += " + overrides"
+    cfg, source, _ = resolve(algo, env_id, config_file, overrides, **options)
     return cfg, source
 
 

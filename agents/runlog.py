@@ -13,7 +13,7 @@ from .checkpoint import atomic_write_bytes
 from .config import CommonConfig, to_dict
 
 METRIC_KEYS = ("step", "episodes", "time", "sps", "policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac",
-               "explained_variance", "lr", "clip_eps", "q", "action_std", "recent_return")
+               "explained_variance", "multiplier_std", "lr", "clip_eps", "q", "action_std", "recent_return")
 CHART_KEYS = ("sps", "recent_return", "lr", "clip_eps", "time")  # TensorBoard group "charts"; the rest go to "losses"
 
 

@@ -30,7 +30,7 @@ from tqdm import tqdm
 
 from .algorithms import make_agent
 from .checkpoint import CheckpointError, check_compatible, load_checkpoint, non_finite, save_checkpoint, space_from_spec, space_spec
-from .config import CommonConfig, ConfigError, config_class, load_toml, make_config, resolve_config, to_dict
+from .config import CommonConfig, ConfigError, config_class, load_toml, make_config, resolve_config, saved_config, to_dict
 from .evaluate import DeterministicPolicy
 from . import pipeline
 from .rollout import Collector, FinishedEpisode
@@ -230,10 +230,9 @@ def resume(out_dir: str | Path, *, steps: int | None = None, episodes: int | Non
 def _resolve_train_config(algo: str, env_id: str, config, config_file, overrides) -> CommonConfig:
     if isinstance(config, CommonConfig):
         cfg = make_config(algo, overrides or {}, base=config) if overrides else config
-    elif isinstance(config, dict):
-        cfg = make_config(algo, {**config, **(overrides or {})})
-    else:
-        cfg, _ = resolve_config(algo, env_id, config_file, overrides)
+    else:  # a dict config stands in for a config file: over the defaults resolved for the env
+        values = config if isinstance(config, dict) else None
+        cfg, _ = resolve_config(algo, env_id, config_file, overrides, values=values)
     if not isinstance(cfg, config_class(algo)):
         raise ConfigError(f"config of type {type(cfg).__name__} is not the config of algorithm {algo!r}")
     return cfg
@@ -397,7 +396,7 @@ def resumed_config(ckpt: dict[str, Any], config_toml: str | Path) -> tuple[Commo
     ``config.toml`` (validated as any config; only RESUMABLE_KEYS may change). Returns it and
     the changes (key -> (old, new)); a ConfigError names the file and what differs otherwise."""
     algo = ckpt["algo"]
-    saved = make_config(algo, ckpt["config"])
+    saved = saved_config(algo, ckpt["config"])
     path = Path(config_toml)
     if not path.exists():
         return saved, {}

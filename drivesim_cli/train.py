@@ -83,7 +83,8 @@ def add_train_parser(sub) -> None:
 
 def run_train(args) -> int:
     import agents
-    from agents.config import parse_overrides, resolve_config, to_dict
+    from agents.config import parse_overrides, to_dict
+    from agents.defaults import resolve
 
     if args.algo not in agents.ALGORITHMS:
         raise CLIError(f"unknown algorithm {args.algo!r}; choose one of {', '.join(agents.ALGORITHMS)}")
@@ -95,13 +96,17 @@ def run_train(args) -> int:
         if args.num_envs is not None:
             overrides["num_envs"] = args.num_envs
         start = _initial_state(args, overrides) if args.init_from else None
-        cfg, source = start[1:] if start else resolve_config(args.algo, args.env, args.config, overrides)
+        if start:
+            cfg, source = start[1:]
+            origins = dict.fromkeys(to_dict(cfg), source)
+        else:
+            cfg, source, origins = resolve(args.algo, args.env, args.config, overrides)
     except agents.ConfigError as err:
         raise CLIError(str(err)) from None
     if args.show_config:
         print(f"# {args.algo} on {args.env}: {source}")
         for k, v in to_dict(cfg).items():
-            print(f"{k} = {v!r}")
+            print(f"{k} = {v!r}  # {origins[k]}")
         return 0
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
@@ -133,7 +138,7 @@ def _initial_state(args, overrides: dict):
     import agents
     from agents.algorithms import make_agent
     from agents.checkpoint import space_from_spec
-    from agents.config import load_toml, make_config
+    from agents.config import load_toml, make_config, saved_config, to_dict
     from agents.train import RunState
 
     from drivesim_cli.checkpoints import resolve_checkpoint
@@ -145,7 +150,8 @@ def _initial_state(args, overrides: dict):
         raise CLIError(f"--init-from: {err}") from None
     if ckpt["algo"] != args.algo:
         raise CLIError(f"--init-from {args.init_from}: a checkpoint of {ckpt['algo']!r}, not of --algo {args.algo!r}")
-    cfg = make_config(args.algo, {**ckpt["config"], **(load_toml(args.config) if args.config else {}), **overrides})
+    cfg = make_config(args.algo, {**to_dict(saved_config(args.algo, ckpt["config"])), **(load_toml(args.config) if args.config else {}),
+                                  **overrides})
     obs_space, act_space = space_from_spec(ckpt["observation_space"]), space_from_spec(ckpt["action_space"])
     try:  # the networks the config makes must take the checkpoint's weights
         make_agent(args.algo, cfg, obs_space, act_space).load_state_dict(ckpt["agent"])

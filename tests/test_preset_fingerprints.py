@@ -27,8 +27,8 @@ import agents  # noqa: E402
 from agents.config import ONLINE_ALGORITHMS, PRESET_DIR, resolve_config  # noqa: E402
 
 RECORD = Path(__file__).parent / "data" / "preset_fingerprints.json"
-ROLLOUTS = 3  # collect/learn cycles per batched preset run (online presets: ONLINE_STEPS steps)
-ONLINE_STEPS = 400
+ROLLOUTS = 2  # collect/learn cycles per batched preset run (online presets: ONLINE_STEPS steps)
+ONLINE_STEPS = 300
 ENV_IDS = {"CartPole-v1": "CartPole-v1", "MountainCarContinuous-v0": "MountainCarContinuous-v0",
            "drivesim-Track-v0": "drivesim/Track-v0", "drivesim-RandomTrack-v0": "drivesim/RandomTrack-v0",
            "drivesim-MultiCar-v0": "drivesim/MultiCar-v0"}

@@ -64,6 +64,10 @@ class BatchedAgent(Agent):
     def policy_loss(self, logp: torch.Tensor, logp_old: torch.Tensor, multiplier: torch.Tensor, clip_eps: float) -> torch.Tensor:
         raise NotImplementedError
 
+    def updates_policy(self, rollout) -> bool:
+        """Whether this rollout's minibatch steps update the actor (else only the critic)."""
+        return True
+
     def value_loss(self, pred: torch.Tensor, target: torch.Tensor, pred_old: torch.Tensor, clip_eps: float) -> torch.Tensor:
         """The critic's regression loss; `pred_old` is its prediction at collection."""
         return 0.5 * ((pred - target) ** 2).mean()
@@ -92,6 +96,7 @@ class BatchedAgent(Agent):
         batch, returns, pred = self._rollout_batch(rollout)
         lr = self.lr_schedule(progress_remaining)
         clip_eps = max(self.clip_schedule(progress_remaining), 1e-3)
+        self._update_policy = self.updates_policy(rollout)
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         stats: list[torch.Tensor] = []  # one row of STAT_KEYS per gradient step, read once at the end
@@ -101,6 +106,7 @@ class BatchedAgent(Agent):
         columns = zip(*torch.stack(stats).tolist())
         out = {k: float(np.mean(v)) for k, v in zip(STAT_KEYS, columns)}
         out["explained_variance"] = explained_variance(pred, returns)
+        out["multiplier_std"] = float(batch["mult"].std())  # before any per-minibatch standardisation
         out["lr"] = lr
         out["clip_eps"] = clip_eps
         return {**out, **self.exploration_metrics()}
@@ -150,6 +156,9 @@ class BatchedAgent(Agent):
         loss = (pg_loss - cfg.ent_coef * entropy if cfg.ent_coef != 0 else pg_loss) + cfg.vf_coef * v_loss
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        if not self._update_policy:
+            for p in self.actor.parameters():
+                p.grad = None  # Adam leaves a parameter without a gradient as it is (no momentum step)
         if cfg.max_grad_norm > 0:
             nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
         self.optimizer.step()
@@ -174,6 +183,16 @@ class HybridAgent(BatchedAgent):
 
     def policy_loss(self, logp, logp_old, multiplier, clip_eps):
         return hybrid_loss(logp, logp_old, multiplier, clip_eps)
+
+    def updates_policy(self, rollout) -> bool:
+        # The collapse guard. A rollout in which every reward is the same and no episode
+        # terminated (only time limits) says nothing about which action is better: every return
+        # is equal, and the advantages are only the critic's noise, which standardising blows up
+        # to full-size steps. Eq. 21 has no term pulling the policy back (PPO's min has), so on
+        # such rollouts the policy random-walks to low entropy. The critic still learns from them.
+        if not self.cfg.skip_uninformative:
+            return True
+        return bool(rollout.terminated.any()) or float(np.ptp(rollout.rewards)) > 0.0
 
     # ----- critic 'q': q_w(s,a) by SARSA TD(0) ----------------------------------------
     def make_critic(self) -> nn.Module:

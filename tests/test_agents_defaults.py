@@ -1,0 +1,154 @@
+"""The defaults where no preset exists: where each value comes from, presets that pin what they
+rely on, and the hybrid's collapse guard (multiplier_std_floor) on returns that are all equal."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import agents
+from agents.algorithms import make_agent
+from agents.config import ALGORITHMS, PRESET_DIR, config_class, load_toml, make_config, resolve_config
+from agents.defaults import resolve
+from agents.rollout import VectorEnvCollector
+from drivesim_cli import main
+
+OPERATIONAL = {"torch_threads", "log_interval"}  # how fast a run goes, not what it does
+
+
+class ConstantRewardEnv(gym.Env):
+    """Every action gets reward -1 until the time limit: every return is equal, so an advantage
+    is only the critic's noise (MountainCar-v0 or Acrobot-v1 before the goal is first reached)."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    action_space = gym.spaces.Discrete(3)
+
+    def reset(self, seed=None, options=None):
+        super().reset(seed=seed)
+        self.state = self.np_random.uniform(-1, 1, 2).astype(np.float32)
+        return self.state, {}
+
+    def step(self, action):
+        self.state = np.clip(self.state + self.np_random.normal(0, 0.05, 2), -1, 1).astype(np.float32)
+        return self.state, self.reward(), False, False, {}
+
+    def reward(self) -> float:
+        return -1.0
+
+
+class NoisyRewardEnv(ConstantRewardEnv):
+    """The same, with rewards that differ (advantages that carry a signal)."""
+
+    def reward(self) -> float:
+        return float(self.np_random.choice([-1.0, 1.0]))
+
+
+gym.register("test/ConstantReward-v0", entry_point=ConstantRewardEnv, max_episode_steps=50)
+gym.register("test/NoisyReward-v0", entry_point=NoisyRewardEnv, max_episode_steps=50)
+
+
+def _algo_of(preset) -> str:
+    return next(a for a in sorted(ALGORITHMS, key=len, reverse=True) if preset.stem.startswith(a + "-"))
+
+
+def test_every_preset_pins_every_key_it_relies_on():
+    """A preset names every config key but the operational ones, so no change of a default can reach it."""
+    for path in sorted(PRESET_DIR.glob("*.toml")):
+        algo = _algo_of(path)
+        missing = {f.name for f in dataclasses.fields(config_class(algo))} - set(load_toml(path)) - OPERATIONAL
+        assert not missing, f"preset {path.name} relies on the defaults of {sorted(missing)}: pin them in the file"
+
+
+def test_each_value_says_where_it_came_from(tmp_path):
+    cfg, source, origins = resolve("hybrid", "CartPole-v1", overrides={"lr": 0.002})
+    assert source == "preset hybrid-CartPole-v1.toml + overrides"
+    assert origins["lr"] == "override" and cfg.lr == 0.002
+    assert origins["n_steps"] == "preset hybrid-CartPole-v1.toml" and cfg.n_steps == 32
+    assert origins["torch_threads"] == "default"
+    # presets switched off: the defaults, as an env without a preset gets them
+    cfg, source, origins = resolve("hybrid", "CartPole-v1", use_preset=False)
+    assert source == "defaults" and set(origins.values()) == {"default"} and cfg == make_config("hybrid")
+    f = tmp_path / "c.toml"
+    f.write_text("n_epochs = 3\n")
+    cfg, source, origins = resolve("ppo", "CartPole-v1", f)
+    assert origins["n_epochs"] == str(f) and origins["n_steps"] == "default" and cfg.n_epochs == 3
+    assert resolve_config("ppo", "CartPole-v1", f)[0] == cfg
+
+
+def test_show_config_prints_each_origin(capsys):
+    code = main(["train", "--env", "Pendulum-v1", "--algo", "hybrid", "--steps", "10", "--out", "unused", "--show-config",
+                 "--set", "lr=0.001"])
+    out = capsys.readouterr().out
+    assert code == 0 and out.startswith("# hybrid on Pendulum-v1: defaults + overrides")
+    assert "lr = 0.001  # override" in out and "normalize_reward = True  # default" in out
+
+
+def _rollout(rewards, terminated):
+    from agents.rollout import Rollout
+
+    rewards = np.asarray(rewards, np.float32).reshape(-1, 1)
+    z = np.zeros((len(rewards), 1, 2), np.float32)
+    return Rollout(z, np.zeros((len(rewards), 1), np.int64), rewards, np.asarray(terminated, bool).reshape(-1, 1),
+                   np.zeros_like(rewards, bool), z, z[0])
+
+
+def test_collapse_guard_skips_the_policy_step_of_a_rollout_without_signal_only():
+    space = ConstantRewardEnv.observation_space, ConstantRewardEnv.action_space
+    guarded = make_agent("hybrid", make_config("hybrid"), *space)
+    assert not guarded.updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))  # equal rewards, time limits only
+    assert guarded.updates_policy(_rollout([-1, -1, -1], [0, 1, 0]))  # an episode ended: its length is a signal
+    assert guarded.updates_policy(_rollout([-1, 0.5, -1], [0, 0, 0]))  # rewards differ
+    unguarded = make_agent("hybrid", make_config("hybrid", {"skip_uninformative": False}), *space)
+    assert unguarded.updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))
+    assert make_agent("ppo", make_config("ppo"), *space).updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))  # PPO's min restores
+
+
+def _policy_drift(env_id: str, guard: bool, updates: int = 4) -> tuple[float, float]:
+    """(Mean KL(initial || final) of the policy, how far the critic moved) after `updates` updates on `env_id`, the critic
+    pinned at its fixed point -1 / (1 - gamma) (with a little noise): what it converges to once
+    every return has been -1 per step for a while."""
+    cfg = make_config("hybrid", {"skip_uninformative": guard, "normalize_reward": False, "num_envs": 4, "n_steps": 64,
+                                 "batch_size": 64, "n_epochs": 4})
+    torch.manual_seed(0)
+    collector = VectorEnvCollector(env_id, {}, cfg.num_envs, seed=0)
+    agent = make_agent("hybrid", cfg, collector.observation_space, collector.action_space)
+    head = agent.critic.net[-1]  # the value head (a Linear)
+    with torch.no_grad():
+        head.weight.mul_(1e-3)
+        head.bias.fill_(-1.0 / (1.0 - cfg.gamma))
+    obs = torch.from_numpy(np.random.default_rng(0).uniform(-1, 1, (256, 2)).astype(np.float32))
+    with torch.no_grad():
+        before = agent.actor.dist(obs).log_probs_all
+        critic_before = agent.critic(obs)
+    for _ in range(updates):
+        agent.learn(collector.collect(agent.act, cfg.n_steps), 1.0)
+    collector.close()
+    with torch.no_grad():
+        after = agent.actor.dist(obs).log_probs_all
+        critic_moved = float((agent.critic(obs) - critic_before).abs().max())
+    return float((before.exp() * (before - after)).sum(-1).mean()), critic_moved
+
+
+def test_collapse_guard_stops_noise_steps_when_every_return_is_equal():
+    (unguarded, _), (guarded, critic_moved) = _policy_drift("test/ConstantReward-v0", False), _policy_drift("test/ConstantReward-v0", True)
+    # standardised, the critic's noise moves the policy as a real signal would; guarded, the
+    # policy stays exactly where it was while the critic goes on learning
+    assert unguarded > 1e-4 and guarded == 0.0 and critic_moved > 0.0, (unguarded, guarded, critic_moved)
+
+
+def test_collapse_guard_leaves_updates_with_a_signal_unchanged():
+    assert _policy_drift("test/NoisyReward-v0", False) == _policy_drift("test/NoisyReward-v0", True)
+
+
+def test_a_checkpoint_from_before_the_guard_resumes_without_it():
+    from agents.config import saved_config, to_dict
+
+    saved = to_dict(make_config("hybrid"))
+    del saved["skip_uninformative"]  # what a hybrid checkpoint saved before the key existed holds
+    assert saved_config("hybrid", saved).skip_uninformative is False
+    assert saved_config("hybrid", {**saved, "skip_uninformative": True}).skip_uninformative is True
+    assert saved_config("ppo", to_dict(make_config("ppo"))) == make_config("ppo")
