@@ -139,8 +139,10 @@ def table(results: list[dict], envs: list[str], budgets: dict[str, int]) -> str:
     lines = ["| env | steps | seeds | hybrid last-10% return | SB3 PPO last-10% return | hybrid eval | SB3 PPO eval | verdict (hybrid >= SB3, both scores) |",
              "|---|---|---|---|---|---|---|---|"]
     for env_id in envs:
-        by = {a: [r for r in results if r["env"] == env_id and r["agent"] == a] for a in AGENTS}
-        if not all(by.values()):
+        runs = [r for r in results if r["env"] == env_id]
+        seeds = set.intersection(*({r["seed"] for r in runs if r["agent"] == a} for a in AGENTS))  # both agents ran them
+        by = {a: sorted((r for r in runs if r["agent"] == a and r["seed"] in seeds), key=lambda r: r["seed"]) for a in AGENTS}
+        if not seeds:
             continue
         mean = {(a, k): statistics.mean(r[k] for r in by[a]) for a in AGENTS for k in ("last10", "eval")}
         ok = all(mean["hybrid", k] >= mean["sb3-ppo", k] for k in ("last10", "eval"))
