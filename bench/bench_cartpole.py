@@ -25,20 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import agents  # noqa: E402
 from agents.evaluate import evaluate  # noqa: E402
+from sb3_policy import SB3Policy  # noqa: E402  (bench/ is the script's directory)
 
 ENV = "CartPole-v1"
 THRESHOLD = 475.0
-
-
-class _SB3Policy:
-    """agents.evaluate's policy interface over an SB3 model."""
-
-    def __init__(self, model, env_id):
-        self.model, self.env_id, self.env_kwargs = model, env_id, {}
-        self.observation_space, self.action_space = model.observation_space, model.action_space
-
-    def batch(self, obs):
-        return self.model.predict(obs, deterministic=True)[0]
 
 
 def run_hybrid(seed: int, budget: int, eval_every: int, eval_episodes: int) -> dict:
@@ -75,7 +65,7 @@ def run_sb3(seed: int, budget: int, eval_every: int, eval_episodes: int) -> dict
                 return True
             self.next_eval += eval_every
             t = time.perf_counter()
-            mean = float(evaluate(_SB3Policy(self.model, ENV), episodes=eval_episodes).mean())
+            mean = float(evaluate(SB3Policy(self.model, ENV), episodes=eval_episodes).mean())
             eval_time[0] += time.perf_counter() - t
             evals.append((self.num_timesteps, time.perf_counter() - t_start - eval_time[0], mean))
             return mean < THRESHOLD

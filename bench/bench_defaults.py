@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from sb3_policy import SB3Policy  # noqa: E402  (bench/ is the script's directory)
 
 ZOO_BUDGETS = {  # rl-baselines3-zoo hyperparams/ppo.yml, n_timesteps (LunarLander: its -v2 entries)
     "CartPole-v1": 100_000,
@@ -65,16 +66,6 @@ def run_hybrid(env_id: str, seed: int, steps: int, eval_episodes: int) -> dict:
     return out | {"train_seconds": round(seconds, 1), "config": to_dict(cfg)}
 
 
-class _SB3Policy:
-    """agents.evaluate's policy interface over an SB3 model."""
-
-    def __init__(self, model, env_id):
-        self.model, self.env_id, self.env_kwargs = model, env_id, {}
-        self.observation_space, self.action_space = model.observation_space, model.action_space
-
-    def batch(self, obs):
-        return self.model.predict(obs, deterministic=True)[0]
-
 
 def run_sb3(env_id: str, seed: int, steps: int, eval_episodes: int) -> dict:
     from stable_baselines3 import PPO
@@ -94,7 +85,7 @@ def run_sb3(env_id: str, seed: int, steps: int, eval_episodes: int) -> dict:
     model = PPO("MlpPolicy", make_vec_env(env_id, n_envs=1, seed=seed), seed=seed, device="cpu", verbose=0)
     model.learn(total_timesteps=steps, callback=Episodes())
     seconds = time.perf_counter() - t0
-    return _scores(returns, evaluate(_SB3Policy(model, env_id), episodes=eval_episodes)) | {"train_seconds": round(seconds, 1)}
+    return _scores(returns, evaluate(SB3Policy(model, env_id), episodes=eval_episodes)) | {"train_seconds": round(seconds, 1)}
 
 
 def _job(job: tuple) -> dict:
