@@ -39,7 +39,7 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from ._fleet_kernels import tyre_car
+from ._fleet_kernels import T_CX, T_CY, T_LEN, T_TX, T_TY, tyre_car, walk
 
 # header of a packed geometry row (see drivesim._batch.pack_geometry)
 (H_NSEG, H_NPOLY, H_SEG, H_POLYQ, H_POLYP, H_CELLS, H_ITEMS, H_OX, H_OY, H_CELL, H_NX, H_NY, H_TRK, H_NTRK,
@@ -48,6 +48,8 @@ N_HEADER = 16
 SEG_W = 7  # segment rows: ax, ay, bx, by, nx, ny, r
 PLANE_W = 4  # polygon plane rows: v0x, v0y, nx, ny (after a [count, 0, 0, 0] row)
 TRK_W = 7  # centreline rows: cx, cy, tx, ty, seg_len, s0, heading
+# the rows' first five columns are the traffic's, so that both walk with _fleet_kernels.walk
+assert (T_CX, T_CY, T_TX, T_TY, T_LEN) == (0, 1, 2, 3, 4), "centreline columns differ from the traffic's"
 # per-env parameter columns (drivesim._batch.BatchCore.params)
 (P_LENGTH, P_LOST, P_CORRIDOR, P_XMIN, P_YMIN, P_XMAX, P_YMAX, P_REWARD_PER_M, P_CLEAR_MAX) = range(9)
 N_PARAMS = 9
@@ -445,38 +447,10 @@ NEEDS_ENV = 1
 def _project(g, seg, x, y):
     """``Progress.project``'s walk from segment ``seg``: ``(segment, t, distance)``."""
     o, n = int(g[H_TRK]), int(g[H_NTRK])
-    i = seg
-    q = o + i * TRK_W
-    dx = x - g[q]
-    dy = y - g[q + 1]
-    t = dx * g[q + 2] + dy * g[q + 3]
-    for _ in range(64):
-        q = o + i * TRK_W
-        if t > g[q + 4]:
-            j = i + 1 if i + 1 < n else 0
-            qj = o + j * TRK_W
-            dxj = x - g[qj]
-            dyj = y - g[qj + 1]
-            tj = dxj * g[qj + 2] + dyj * g[qj + 3]
-            if tj < 0.0:
-                i, t, dx, dy = j, 0.0, dxj, dyj
-                break
-            i, t, dx, dy = j, tj, dxj, dyj
-        elif t < 0.0:
-            j = i - 1 if i > 0 else n - 1
-            qj = o + j * TRK_W
-            dxj = x - g[qj]
-            dyj = y - g[qj + 1]
-            tj = dxj * g[qj + 2] + dyj * g[qj + 3]
-            if tj > g[qj + 4]:
-                t = 0.0
-                break
-            i, t, dx, dy = j, tj, dxj, dyj
-        else:
-            break
-    q = o + i * TRK_W
-    ex = dx - t * g[q + 2]
-    ey = dy - t * g[q + 3]
+    trk = g[o:o + n * TRK_W].reshape((n, TRK_W))  # the rows start with the traffic's T_CX..T_LEN columns
+    i, t, dx, dy = walk(x, y, seg, trk)
+    ex = dx - t * trk[i, T_TX]
+    ey = dy - t * trk[i, T_TY]
     return i, t, math.sqrt(ex * ex + ey * ey)
 
 

@@ -182,10 +182,12 @@ def tyre_car(st8, out, k, cr, dt):
 
 
 @njit(cache=True)
-def project(x, y, seg, trk, lost):
-    """Centreline projection of one point, walking from segment ``seg`` (a full search when
-    the walk ends farther than ``lost``): ``(segment, s, signed lateral offset)``."""
-    cx, cy, tx, ty, seg_len, s0 = trk[:, T_CX], trk[:, T_CY], trk[:, T_TX], trk[:, T_TY], trk[:, T_LEN], trk[:, T_S0]
+def walk(x, y, seg, trk):
+    """``Progress.project``'s walk along the centreline rows ``trk`` (columns ``T_CX`` to
+    ``T_LEN``) from segment ``seg`` to the one that holds the foot of ``(x, y)``:
+    ``(segment, t along it, dx, dy from its start)``. The traffic's :func:`project` and the
+    batched env's projection both walk with it."""
+    cx, cy, tx, ty, seg_len = trk[:, T_CX], trk[:, T_CY], trk[:, T_TX], trk[:, T_TY], trk[:, T_LEN]
     n = cx.shape[0]
     i = seg
     dx = x - cx[i]
@@ -212,6 +214,16 @@ def project(x, y, seg, trk, lost):
             i, t, dx, dy = j, tj, dxj, dyj
         else:
             break
+    return i, t, dx, dy
+
+
+@njit(cache=True)
+def project(x, y, seg, trk, lost):
+    """Centreline projection of one point, walking from segment ``seg`` (a full search when
+    the walk ends farther than ``lost``): ``(segment, s, signed lateral offset)``."""
+    cx, cy, tx, ty, seg_len, s0 = trk[:, T_CX], trk[:, T_CY], trk[:, T_TX], trk[:, T_TY], trk[:, T_LEN], trk[:, T_S0]
+    n = cx.shape[0]
+    i, t, dx, dy = walk(x, y, seg, trk)
     lat = dx * -ty[i] + dy * tx[i]
     ex = dx - t * tx[i]
     ey = dy - t * ty[i]
