@@ -8,8 +8,8 @@ env, which is what keeps the trajectories bitwise equal), every ray, the clearan
 reward, episode end and observation. The per-sub-env Python left per step is reading the
 contact counters that Chipmunk's callbacks update.
 
-A sub-env is fast for an episode when it has no traffic, no ray hit info and no rendering
-(the settings drawn at its reset decide; an actuator delay and sensor noise or dropout go
+A sub-env is fast for an episode when it has no traffic, no ray hit info, no motion or grip
+readings and no rendering (the settings drawn at its reset decide; an actuator delay and sensor noise or dropout go
 through the env's own ``_delay`` and ``_noisy``, with its random stream); the others are
 stepped by ``DriveEnv.step`` itself. The rare cases the kernels leave to the
 env (a non-finite state, a car off the track, a projection that lost its segment, a tie in
@@ -44,7 +44,8 @@ _KIND = {k: j for j, k in enumerate(CONTACT_KINDS)}
 
 def is_fast(env) -> bool:
     """True when this episode of ``env`` (a DriveEnv just reset) runs on the fast path."""
-    return (FAST_PATH_AVAILABLE and env.fleet is None and not env.config.ray_hit_info and not env.config.observe_motion
+    cfg = env.config
+    return (FAST_PATH_AVAILABLE and env.fleet is None and not (cfg.ray_hit_info or cfg.observe_motion or cfg.observe_grip)
             and env.render_mode is None)
 
 

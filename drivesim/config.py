@@ -281,6 +281,9 @@ class EnvConfig:
                                                   "controller report: yaw rate / 3 rad/s, sideways (slip) velocity / "
                                                   "10 m/s, and the last commanded steering and throttle (before "
                                                   "any `action_delay`)")
+    observe_grip: bool = setting(False, Flag(), "add to the observation the road-friction estimate a car's "
+                                                "stability control reports: the tyre grip multiplier in use / 2 "
+                                                "(0.5 = dry asphalt, 0.15 = packed snow), clipped to [0, 1]")
     friction: Any = setting(1.0, Custom(_check_friction, "number, 0 (excluded) to 5, or `(low, high)` within it"),
                             "tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or `(low, high)`: "
                             "a value drawn uniformly from `self.np_random` at every reset (domain "
@@ -361,7 +364,7 @@ class EnvConfig:
 
 #: the settings that add readings to the observation and change nothing in the world: a policy
 #: trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
-OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion")
+OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip")
 
 
 def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:

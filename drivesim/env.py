@@ -49,6 +49,8 @@ __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
 MOTION_DIMS = 4
 MOTION_YAW_RATE = 3.0  # rad/s
 MOTION_SIDE_SPEED = 10.0  # m/s
+#: ``observe_grip``'s scale: the grip multiplier over this reads [0, 1] (grip above 2x dry is clipped)
+GRIP_SCALE = 2.0
 
 
 class DriveEnv(gym.Env):
@@ -82,7 +84,9 @@ class DriveEnv(gym.Env):
 
     ``ray_hit_info`` appends ``2 * num_rays`` values (what each ray hit, a car's closing speed);
     ``observe_motion`` then appends 4: yaw rate / 3 rad/s, sideways velocity / 10 m/s (+ = to
-    the left), and the last commanded steering and throttle, each clipped to [-1, 1].
+    the left), and the last commanded steering and throttle, each clipped to [-1, 1];
+    ``observe_grip`` then appends 1: the tyre grip multiplier in use (``info["friction"]``) / 2,
+    clipped to [0, 1], the road-friction estimate of a car's stability control.
 
     ## Reward
 
@@ -410,6 +414,8 @@ class DriveEnv(gym.Env):
             obs = np.concatenate([obs, details.ravel().astype(np.float32)])
         if cfg.observe_motion:
             obs = np.concatenate([obs, self._motion(ang)])
+        if cfg.observe_grip:
+            obs = np.concatenate([obs, np.array([min(self.car.friction / GRIP_SCALE, 1.0)], np.float32)])
         if clearance is None:
             clearance = self._clearance(x, y, ang)
         return obs, clearance
@@ -543,7 +549,8 @@ def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
     """The observation and action spaces of a car with ``cfg``'s rays (the tables in :class:`DriveEnv`)."""
     n = cfg.num_rays
     low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else [])
-                         + ([-np.ones(MOTION_DIMS)] if cfg.observe_motion else []))
+                         + ([-np.ones(MOTION_DIMS)] if cfg.observe_motion else [])
+                         + ([np.zeros(1)] if cfg.observe_grip else []))
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)

@@ -7,7 +7,7 @@ import pytest
 import drivesim
 
 from drivesim import observation_settings
-from drivesim.env import MOTION_DIMS
+from drivesim.env import GRIP_SCALE, MOTION_DIMS
 
 
 def test_off_by_default_and_on_it_appends_four_readings_and_changes_nothing_else():
@@ -41,3 +41,28 @@ def test_observation_settings_picks_the_readings_that_are_on():
 def test_multicar_refuses_it_naming_the_setting():
     with pytest.raises(ValueError, match="observe_motion"):
         drivesim.parallel_env(num_cars=2, track="oval", observe_motion=True)
+
+
+def test_observe_grip_appends_the_grip_in_use_and_changes_nothing_else():
+    plain = gym.make("drivesim/Track-v0", track="oval", friction=(0.3, 1.0))
+    rich = gym.make("drivesim/Track-v0", track="oval", friction=(0.3, 1.0), observe_grip=True, observe_motion=True)
+    assert rich.observation_space.shape == (plain.observation_space.shape[0] + MOTION_DIMS + 1,)
+    grips = set()
+    for seed in range(3):  # a new grip at every reset, read as friction / GRIP_SCALE
+        o1, i1 = plain.reset(seed=seed)
+        o2, i2 = rich.reset(seed=seed)
+        assert i1["friction"] == i2["friction"] and np.array_equal(o1, o2[:-MOTION_DIMS - 1])
+        for _ in range(20):
+            s1, s2 = plain.step(np.array([0.1, 1.0], np.float32)), rich.step(np.array([0.1, 1.0], np.float32))
+            assert np.array_equal(s1[0], s2[0][:-MOTION_DIMS - 1]) and s1[1:4] == s2[1:4]
+            assert s2[0][-1] == pytest.approx(i2["friction"] / GRIP_SCALE) and rich.observation_space.contains(s2[0])
+        grips.add(float(s2[0][-1]))
+    assert len(grips) == 3
+    high = gym.make("drivesim/Track-v0", track="oval", friction=4.0, observe_grip=True)
+    assert high.reset(seed=0)[0][-1] == 1.0  # clipped into the space
+
+
+def test_observe_grip_is_an_observation_setting_that_multicar_refuses():
+    assert observation_settings({"observe_grip": True, "observe_motion": False}) == {"observe_grip": True}
+    with pytest.raises(ValueError, match="observe_grip"):
+        drivesim.parallel_env(num_cars=2, track="oval", observe_grip=True)
