@@ -125,6 +125,7 @@ class BatchedConfig(CommonConfig):
     ent_coef: float = _f(0.0, "Entropy bonus coefficient.")
     vf_coef: float = _f(0.5, "Critic loss coefficient.")
     target_kl: float = _f(0.0, "Stop the epochs of an update early when approx KL exceeds this (0 disables).")
+    critic_warmup: int = _f(0, "Updates at the start of a run (of each train, resume or --init-from leg) that train the critic only: for a run that starts from an actor fitted elsewhere (agents/imitation.py), so that its first policy steps follow a critic that has seen its returns, not an untrained one's noise.")
     collection: str = _f("sequential", "'sequential': collect a rollout, then learn from it. 'overlapped': a collector process collects the next rollout with the policy before this update while this process learns (both cores; one rollout of policy lag, the ratios against the policy that collected; reproducible too, but another run than 'sequential'; it pays only with an idle second core); local collectors only (see agents/pipeline.py).", ("sequential", "overlapped"))
 
     def validate(self) -> None:
@@ -132,6 +133,8 @@ class BatchedConfig(CommonConfig):
         for name in ("n_steps", "n_epochs", "batch_size", "lr"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"config key '{name}': must be > 0, got {getattr(self, name)!r}")
+        if self.critic_warmup < 0:
+            raise ConfigError(f"config key 'critic_warmup': must be >= 0, got {self.critic_warmup!r}")
         if not 0 <= self.gae_lambda <= 1:
             raise ConfigError(f"config key 'gae_lambda': must be in [0, 1], got {self.gae_lambda!r}")
         if not 0 < self.clip_eps < 1:

@@ -388,7 +388,8 @@ class _Run:
 # rest shape the networks, the optimiser state or the envs, or are the algorithm: a new run).
 RESUMABLE_KEYS = ("lr", "lr_actor", "lr_critic", "lr_schedule", "clip_eps", "clip_schedule", "ent_coef", "vf_coef",
                   "target_kl", "n_epochs", "batch_size", "n_steps", "max_grad_norm", "gae_lambda", "gamma",
-                  "sde_sample_freq", "norm_adv", "clip_vloss", "torch_threads", "log_interval", "vectorization", "collection")
+                  "sde_sample_freq", "norm_adv", "clip_vloss", "torch_threads", "log_interval", "vectorization", "collection",
+                  "critic_warmup")
 
 
 def resumed_config(ckpt: dict[str, Any], config_toml: str | Path) -> tuple[CommonConfig, dict[str, tuple[Any, Any]]]:

@@ -77,6 +77,11 @@ def add_train_parser(sub) -> None:
                         "log lap completion to heldout.csv and TensorBoard, and keep the best checkpoint as best.pt")
     p.add_argument("--eval-every", type=int, default=50_000, metavar="STEPS", help="held-out evaluation period (default 50,000)")
     add_heldout_randomize_argument(p)
+    p.add_argument("--imitate", type=int, default=0, metavar="STEPS",
+                   help="drivesim envs: before RL, fit the actor to the reference driver by DAgger (agents/imitation.py) "
+                        "over STEPS labelled env steps, the reference driver reading the true track, grip and traffic "
+                        "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N")
+    p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
 
@@ -110,11 +115,18 @@ def run_train(args) -> int:
         return 0
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
+    if args.imitate < 0 or args.imitate_rounds <= 0:
+        raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
+    if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
+        raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
+                       f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")
     check_workers(args, cap=cfg.num_envs, what="env workers")
     _check_out_dir(Path(args.out), args.overwrite)
     print(f"drivesim train: {args.algo} on {args.env}, seed {args.seed}, config from {source}", file=sys.stderr)
     env_kwargs = scenario_kwargs
     make_env(args.env, env_kwargs).close()  # bad settings are refused here, not in a worker mid-way
+    if args.imitate:
+        start = _imitation_state(args, cfg, env_kwargs, start)
     with session(args.ray) as ray_session:
         make_collector = _ray_collector(ray_session, args, cfg.num_envs)
         evaluator = _heldout_evaluator(args, env_kwargs, ray_session)
@@ -162,6 +174,59 @@ def _initial_state(args, overrides: dict):
     return state, cfg, f"checkpoint {path.name} (--init-from)" + (" + overrides" if overrides or args.config else "")
 
 
+#: the envs whose reference driver --imitate can follow (MultiCar's cars are not single envs)
+IMITABLE = ("drivesim/Track-v0", "drivesim/RandomTrack-v0")
+
+
+def _imitation_state(args, cfg, env_kwargs: dict, start):
+    """--imitate: the RunState of a fresh run whose actor (and observation normaliser) DAgger
+    fitted to the reference driver, on the run's own envs and seed (from --init-from's agent if given)."""
+    import numpy as np
+
+    import drivesim
+    from agents.algorithms import make_agent
+    from agents.imitation import ImitationConfig, imitate
+    from agents.rollout import make_vector_env
+    from agents.train import RunState, seed_everything
+
+    seed_everything(args.seed)
+    envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
+    try:
+        obs_space, act_space = envs.single_observation_space, envs.single_action_space
+        agent = make_agent(args.algo, cfg, obs_space, act_space)
+        if start is not None:
+            agent.load_state_dict(start[0].agent)
+        drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
+
+        def expert(obs, episode_start):
+            for i in np.flatnonzero(episode_start):
+                drivers[i].reset()
+            return np.stack([d() for d in drivers]).astype(np.float32)
+
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        log = (out / "imitation.csv").open("w")
+        log.write("round,beta,steps,episodes,terminated,new_state_loss,fit_loss,seconds\n")
+        echo = _echo(args)
+
+        def report(r):
+            log.write(f"{r.round},{r.beta:g},{r.steps},{r.episodes},{r.terminated:.4f},{r.new_state_loss:.6g},"
+                      f"{r.fit_loss:.6g},{r.seconds:.2f}\n")
+            log.flush()
+            echo(f"imitation round {r.round + 1}/{args.imitate_rounds}: expert share {r.beta:.2f}, {r.steps:,} steps, "
+                 f"{r.episodes} episodes ({r.terminated:.0%} crashed), loss on new states {r.new_state_loss:.4f}, "
+                 f"after fit {r.fit_loss:.4f} ({r.seconds:.0f} s)")
+
+        with log:
+            rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds),
+                             seed=args.seed, report=report)
+    finally:
+        envs.close()
+    echo(f"imitation: {sum(r.steps for r in rounds):,} labelled steps in {sum(r.seconds for r in rounds):.0f} s; RL follows")
+    return RunState(seed=args.seed, agent=agent.state_dict(), env_id=args.env, observation_space=obs_space,
+                    action_space=act_space), cfg, None
+
+
 def _echo(args):
     """Print to stderr without breaking the progress bar."""
     from tqdm import tqdm
@@ -180,7 +245,7 @@ def _ray_collector(ray_session, args, num_envs: int, default_workers: int | None
 
 
 # what a training run writes in its directory (--overwrite removes the old run's copies)
-RUN_FILES = ("checkpoint.pt", "best.pt", "episodes.csv", "metrics.csv", "heldout.csv", "config.toml", "tb")
+RUN_FILES = ("checkpoint.pt", "best.pt", "episodes.csv", "metrics.csv", "heldout.csv", "config.toml", "tb", "imitation.csv")
 
 
 def _check_out_dir(out: Path, overwrite: bool) -> None:

@@ -46,6 +46,7 @@ class BatchedAgent(Agent):
         self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr, eps=cfg.adam_eps, foreach=True)
         self.lr_schedule = schedule(cfg.lr_schedule, cfg.lr)
         self.clip_schedule = schedule(cfg.clip_schedule, cfg.clip_eps)
+        self.updates_done = 0  # by this agent object: a resumed leg warms its critic up again
 
     def _modules(self):
         return {"actor": self.actor, "critic": self.critic, "optimizer": self.optimizer}
@@ -96,7 +97,8 @@ class BatchedAgent(Agent):
         batch, returns, pred = self._rollout_batch(rollout)
         lr = self.lr_schedule(progress_remaining)
         clip_eps = max(self.clip_schedule(progress_remaining), 1e-3)
-        self._update_policy = self.updates_policy(rollout)
+        self._update_policy = self.updates_policy(rollout) and self.updates_done >= cfg.critic_warmup
+        self.updates_done += 1
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         stats: list[torch.Tensor] = []  # one row of STAT_KEYS per gradient step, read once at the end

@@ -1,0 +1,159 @@
+"""Imitation before reinforcement: DAgger (Ross, Gordon & Bagnell 2011) from an expert that
+may see more than the policy does (a "privileged" teacher, as in Chen et al. 2019,
+"Learning by cheating").
+
+    stats = imitate(agent, envs, expert, ImitationConfig(steps=1_000_000), seed=0)
+
+Each round drives the vector env ``envs`` for ``steps / rounds`` steps with a mixture: in each
+sub-env and at each step, the expert's action with probability ``beta`` (1 in the first round,
+then ``beta_decay`` times the last), the student's deterministic action otherwise. Every state
+visited is labelled with the expert's action, and the student's actor is then fitted to *all*
+labels so far (the aggregated data set): the mean action by squared error for a Box action
+space, the logits by cross-entropy for a Discrete one. So the later rounds gather the states
+that the student's own mistakes lead to, with what the expert would do there: the
+compounding error of plain behaviour cloning is what DAgger removes.
+
+The observation normaliser is updated with every round's observations (the statistics a later
+RL run continues from); the critic and the action noise are left as they are. Train the critic
+before the actor moves (``critic_warmup``, agents/config.py) when RL follows, so that the first
+policy updates are not driven by an untrained critic's advantages.
+
+This module is env-agnostic: the expert is any ``expert(obs, episode_start) -> actions``
+(``(num_envs, *action_shape)``) that reads what it needs itself; drivesim's command line wires
+its reference driver in (``drivesim train --imitate STEPS``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from .config import ConfigError
+
+Expert = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass
+class ImitationConfig:
+    """The DAgger schedule and the regression that fits the actor."""
+
+    steps: int = 1_000_000
+    """Labelled env steps in all (every sub-env's steps count)."""
+    rounds: int = 10
+    """Rounds of (drive, label, fit); each drives ``steps / rounds`` steps."""
+    beta_decay: float = 0.5
+    """The expert drives with probability 1 in round 0 and ``beta_decay ** i`` in round i."""
+    epochs: int = 4
+    """Passes over the aggregated data set after each round."""
+    batch_size: int = 1024
+    """Samples per gradient step."""
+    lr: float = 1e-3
+    """Adam learning rate of the fit (its own optimiser: the agent's is left for RL)."""
+
+    def validate(self) -> None:
+        for name in ("steps", "rounds", "epochs", "batch_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+                raise ConfigError(f"imitation {name}: must be a positive whole number, got {value!r}")
+        if not 0.0 <= self.beta_decay <= 1.0:
+            raise ConfigError(f"imitation beta_decay: must be in [0, 1], got {self.beta_decay!r}")
+        if not self.lr > 0:
+            raise ConfigError(f"imitation lr: must be > 0, got {self.lr!r}")
+
+
+@dataclass
+class RoundStats:
+    """One DAgger round: what drove, how the student did on its new states, and the fit."""
+
+    round: int
+    beta: float
+    steps: int
+    episodes: int
+    """Episodes that ended in the round."""
+    terminated: float
+    """Share of them that were terminated (a crash, for drivesim), not truncated."""
+    new_state_loss: float
+    """The student's loss on the round's new labels before fitting them (its on-policy error)."""
+    fit_loss: float
+    """The loss on the aggregated data set after the fit."""
+    seconds: float
+
+
+def _policy_loss(actor, obs_n: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    d = actor.dist(obs_n)
+    if actor.discrete:
+        return -d.log_prob(target).mean()
+    return ((d.mean - target) ** 2).sum(-1).mean()
+
+
+def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert, cfg: ImitationConfig, seed: int = 0,
+            report: Callable[[RoundStats], None] | None = None) -> list[RoundStats]:
+    """Fit ``agent``'s actor (and observation normaliser) to ``expert`` by DAgger on ``envs``
+    (a SAME_STEP-autoreset vector env of the agent's spaces); returns one RoundStats per round,
+    also passed to ``report`` as each round ends."""
+    cfg.validate()
+    n = envs.num_envs
+    per_round = max(1, cfg.steps // cfg.rounds // n)  # policy steps of each sub-env per round
+    rng = np.random.default_rng(seed)
+    generator = torch.Generator().manual_seed(seed)
+    optimizer = torch.optim.Adam(agent.actor.parameters(), lr=cfg.lr)
+    discrete = agent.discrete
+    obs_chunks: list[np.ndarray] = []
+    label_chunks: list[np.ndarray] = []
+    obs, _ = envs.reset(seed=seed)
+    episode_start = np.ones(n, bool)
+    out: list[RoundStats] = []
+    for i in range(cfg.rounds):
+        t0 = time.perf_counter()
+        beta = cfg.beta_decay ** i
+        obs_buf = np.zeros((per_round, n, *obs.shape[1:]), np.float32)
+        label_buf = None
+        episodes = terminated = 0
+        for t in range(per_round):
+            labels = np.asarray(expert(obs, episode_start))
+            if label_buf is None:
+                label_buf = np.zeros((per_round, *labels.shape), labels.dtype)
+            obs_buf[t], label_buf[t] = obs, labels
+            actions = labels
+            if beta < 1.0:
+                student = agent.deterministic(obs)
+                use_expert = (rng.random(n) < beta).reshape((n,) + (1,) * (labels.ndim - 1))
+                actions = np.where(use_expert, labels, student)
+            obs, _, term, trunc, _ = envs.step(actions)
+            episode_start = term | trunc
+            episodes += int(episode_start.sum())
+            terminated += int(term.sum())
+        new_obs = obs_buf.reshape(per_round * n, *obs.shape[1:])
+        new_labels = label_buf.reshape(per_round * n, *label_buf.shape[2:])
+        agent.obs_norm.update(new_obs)
+        with torch.no_grad():
+            new_loss = float(_policy_loss(agent.actor, torch.from_numpy(agent.obs_norm(new_obs)),
+                                          torch.from_numpy(new_labels)))
+        obs_chunks.append(new_obs)
+        label_chunks.append(new_labels)
+        data_obs = torch.from_numpy(agent.obs_norm(np.concatenate(obs_chunks)))
+        data_labels = torch.from_numpy(np.concatenate(label_chunks))
+        if not discrete:
+            data_labels = data_labels.float()
+        size = len(data_obs)
+        for _ in range(cfg.epochs):
+            perm = torch.randperm(size, generator=generator)
+            for start in range(0, size, cfg.batch_size):
+                idx = perm[start:start + cfg.batch_size]
+                loss = _policy_loss(agent.actor, data_obs[idx], data_labels[idx])
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+        with torch.no_grad():
+            fit = float(_policy_loss(agent.actor, data_obs, data_labels))
+        stats = RoundStats(i, beta, per_round * n, episodes, terminated / episodes if episodes else 0.0, new_loss, fit,
+                           time.perf_counter() - t0)
+        out.append(stats)
+        if report is not None:
+            report(stats)
+    return out

@@ -1,0 +1,123 @@
+"""agents/imitation.py (DAgger) and the critic warm-up: an actor fitted to an expert drives as
+the expert does, on real tasks with fixed seeds; a warm-up leaves the actor untouched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import agents
+from agents.algorithms import make_agent
+from agents.config import ConfigError, make_config
+from agents.imitation import ImitationConfig, imitate
+from agents.rollout import make_vector_env
+from agents.train import RunState
+
+
+def _cartpole_expert(obs, episode_start):
+    # a hand-made balance law that holds CartPole for 500 steps on every seed tried
+    return (10 * obs[:, 2] + obs[:, 3] > 0).astype(np.int64)
+
+
+def _mountaincar_expert(obs, episode_start):
+    # pump energy: push the way the car already moves
+    return np.where(obs[:, 1:2] >= 0, 1.0, -1.0).astype(np.float32)
+
+
+@pytest.mark.parametrize("env_id, algo, expert, threshold", [
+    ("CartPole-v1", "hybrid", _cartpole_expert, 475.0),
+    ("MountainCarContinuous-v0", "ppo", _mountaincar_expert, 80.0),
+])
+def test_dagger_student_drives_like_the_expert(env_id, algo, expert, threshold):
+    torch.manual_seed(0)
+    cfg = make_config(algo, {"num_envs": 4})
+    envs = make_vector_env(env_id, None, 4)
+    agent = make_agent(algo, cfg, envs.single_observation_space, envs.single_action_space)
+    before = agents.evaluate(agents.DeterministicPolicy.from_agent(agent, env_id), episodes=5)
+    rounds = imitate(agent, envs, expert, ImitationConfig(steps=8000, rounds=4, epochs=8, batch_size=256), seed=0)
+    envs.close()
+    after = agents.evaluate(agents.DeterministicPolicy.from_agent(agent, env_id), episodes=5)
+    assert [r.beta for r in rounds] == [1.0, 0.5, 0.25, 0.125] and all(r.steps == 2000 for r in rounds)
+    assert rounds[-1].fit_loss < rounds[0].new_state_loss  # the fit learnt the labels
+    assert before.mean() < threshold <= after.mean(), (before, after)
+
+
+def test_same_seed_same_student():
+    def run():
+        torch.manual_seed(0)
+        cfg = make_config("hybrid", {"num_envs": 2})
+        envs = make_vector_env("CartPole-v1", None, 2)
+        agent = make_agent("hybrid", cfg, envs.single_observation_space, envs.single_action_space)
+        imitate(agent, envs, _cartpole_expert, ImitationConfig(steps=1000, rounds=2, epochs=2, batch_size=128), seed=3)
+        envs.close()
+        return [p.detach().clone() for p in agent.actor.parameters()]
+
+    assert all(torch.equal(a, b) for a, b in zip(run(), run()))
+
+
+@pytest.mark.parametrize("bad", [{"steps": 0}, {"rounds": -1}, {"beta_decay": 1.5}, {"lr": 0.0}, {"batch_size": 2.5}])
+def test_bad_imitation_settings_are_named(bad):
+    name = next(iter(bad))
+    with pytest.raises(ConfigError, match=name):
+        ImitationConfig(**bad).validate()
+
+
+def test_critic_warmup_trains_the_critic_only_then_the_actor():
+    torch.manual_seed(0)
+    cfg = make_config("hybrid", {"num_envs": 2, "n_steps": 64, "batch_size": 64, "critic_warmup": 2, "lr_schedule": "constant"})
+    envs = make_vector_env("CartPole-v1", None, 2)
+    agent = make_agent("hybrid", cfg, envs.single_observation_space, envs.single_action_space)
+    envs.close()
+    state = RunState(seed=0, agent=agent.state_dict(), env_id="CartPole-v1", observation_space=agent.observation_space,
+                     action_space=agent.action_space)
+    actor0 = {k: v.clone() for k, v in agent.actor.state_dict().items()}
+    critic0 = {k: v.clone() for k, v in agent.critic.state_dict().items()}
+
+    def trained(steps):
+        seen = {}
+
+        def keep(ts):
+            seen["agent"] = ts.agent
+
+        agents.train("CartPole-v1", "hybrid", seed=0, steps=steps, config=cfg, progress=False, tensorboard=False,
+                     resume_from=state, callback=keep, callback_every=steps)
+        return seen["agent"]
+
+    warm = trained(2 * 128)  # two updates: the warm-up
+    assert all(torch.equal(actor0[k], v) for k, v in warm.actor.state_dict().items())
+    assert not all(torch.equal(critic0[k], v) for k, v in warm.critic.state_dict().items())
+    after = trained(3 * 128)  # the third update moves the actor
+    assert not all(torch.equal(actor0[k], v) for k, v in after.actor.state_dict().items())
+    with pytest.raises(ConfigError, match="critic_warmup"):
+        make_config("hybrid", {"critic_warmup": -1})
+
+
+def test_drivesim_train_imitate_fits_the_reference_driver_then_trains(tmp_path, capsys):
+    """`drivesim train --imitate`: DAgger rounds logged, each fit learning the reference driver's
+    labels, then RL from the fitted actor."""
+    import csv
+
+    from cli_run import TINY, run
+
+    out = tmp_path / "run"
+    code, _, err = run(capsys, "train", "--env", "drivesim/RandomTrack-v0", "--algo", "hybrid", "--steps", "128", "--out", str(out),
+                       "--env-kwargs", '{"observe_grip": true, "max_steps": 300}', "--imitate", "4000", "--imitate-rounds", "2",
+                       "--set", "critic_warmup=1", *TINY)
+    assert code == 0, err
+    rows = list(csv.DictReader((out / "imitation.csv").open()))
+    assert [r["beta"] for r in rows] == ["1", "0.5"] and "imitation round 2/2" in err
+    assert all(float(r["fit_loss"]) < float(r["new_state_loss"]) for r in rows)  # each fit learnt its labels
+    assert agents.load_checkpoint(out / "checkpoint.pt")["counters"]["steps"] == 128
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--env", "CartPole-v1", "--imitate", "100"], "single-car drivesim env"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "-5"], "--imitate must be >= 0"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-rounds", "0"], "--imitate-rounds"),
+])
+def test_drivesim_train_imitate_refuses_what_it_cannot_do(tmp_path, capsys, argv, message):
+    from cli_run import run
+
+    code, _, err = run(capsys, "train", "--algo", "hybrid", "--steps", "64", "--out", str(tmp_path / "x"), *argv)
+    assert code == 2 and message in err, err
