@@ -185,6 +185,8 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
 
     import drivesim
     from agents.algorithms import make_agent
+    from agents.checkpoint import save_checkpoint, space_spec
+    from agents.config import to_dict
     from agents.imitation import ImitationConfig, imitate
     from agents.rollout import make_vector_env
     from agents.train import RunState, seed_everything
@@ -222,9 +224,16 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
                              seed=args.seed, report=report)
     finally:
         envs.close()
-    echo(f"imitation: {sum(r.steps for r in rounds):,} labelled steps in {sum(r.seconds for r in rounds):.0f} s; RL follows")
-    return RunState(seed=args.seed, agent=agent.state_dict(), env_id=args.env, observation_space=obs_space,
-                    action_space=act_space), cfg, None
+    steps, seconds = sum(r.steps for r in rounds), sum(r.seconds for r in rounds)
+    state = RunState(seed=args.seed, agent=agent.state_dict(), env_id=args.env, observation_space=obs_space,
+                     action_space=act_space, train_seconds=seconds)
+    # the imitation's own driver, before RL touches it (drivesim eval --checkpoint RUN/imitation.pt)
+    save_checkpoint(out / "imitation.pt", {
+        "algo": args.algo, "env_id": args.env, "env_kwargs": env_kwargs, "config": to_dict(cfg),
+        "observation_space": space_spec(obs_space), "action_space": space_spec(act_space), "agent": state.agent,
+        "counters": {**state.counters(), "imitation_steps": steps}, "collector": {"imitation": "dagger"}})
+    echo(f"imitation: {steps:,} labelled steps in {seconds:.0f} s (its driver: {out / 'imitation.pt'}); RL follows")
+    return state, cfg, None
 
 
 def _echo(args):
@@ -245,7 +254,8 @@ def _ray_collector(ray_session, args, num_envs: int, default_workers: int | None
 
 
 # what a training run writes in its directory (--overwrite removes the old run's copies)
-RUN_FILES = ("checkpoint.pt", "best.pt", "episodes.csv", "metrics.csv", "heldout.csv", "config.toml", "tb", "imitation.csv")
+RUN_FILES = ("checkpoint.pt", "best.pt", "episodes.csv", "metrics.csv", "heldout.csv", "config.toml", "tb", "imitation.csv",
+             "imitation.pt")
 
 
 def _check_out_dir(out: Path, overwrite: bool) -> None:
