@@ -362,13 +362,13 @@ class EnvConfig:
         return cls(**kwargs)
 
 
-#: the settings that add readings to the observation and change nothing in the world: a policy
-#: trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
-OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip")
+#: the settings of the car's sensors, which shape the observation and change nothing in the world:
+#: a policy trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
+OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "num_rays", "fov", "ray_range")
 
 
 def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
-    """The :data:`OBSERVATION_SETTINGS` among ``env_kwargs`` that are on (e.g. a checkpoint's)."""
+    """The :data:`OBSERVATION_SETTINGS` among ``env_kwargs`` that are set and on (e.g. a checkpoint's)."""
     return {k: env_kwargs[k] for k in OBSERVATION_SETTINGS if env_kwargs.get(k)}
 
 

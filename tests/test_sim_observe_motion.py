@@ -64,5 +64,7 @@ def test_observe_grip_appends_the_grip_in_use_and_changes_nothing_else():
 
 def test_observe_grip_is_an_observation_setting_that_multicar_refuses():
     assert observation_settings({"observe_grip": True, "observe_motion": False}) == {"observe_grip": True}
+    # the ray layout shapes the observation too: a 32-ray driver gets its 32 rays on every env
+    assert observation_settings({"num_rays": 32, "fov": 180.0, "friction": 0.3}) == {"num_rays": 32, "fov": 180.0}
     with pytest.raises(ValueError, match="observe_grip"):
         drivesim.parallel_env(num_cars=2, track="oval", observe_grip=True)
