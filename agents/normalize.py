@@ -16,7 +16,12 @@ class RunningMeanStd:
 
     def update(self, x: np.ndarray) -> None:
         x = np.asarray(x, np.float64)
-        batch_mean, batch_var, n = x.mean(0), x.var(0), x.shape[0]
+        # x.mean(0) and x.var(0) as numpy computes them (the same sums in the same order),
+        # without their Python wrappers: the policy calls this at every env step
+        n = x.shape[0]
+        batch_mean = np.add.reduce(x, axis=0) / n
+        d = x - batch_mean
+        batch_var = np.add.reduce(np.multiply(d, d, out=d), axis=0) / n
         delta = batch_mean - self.mean
         total = self.count + n
         self.mean = self.mean + delta * n / total
@@ -50,7 +55,9 @@ class ObsNormalizer:
         if not self.enabled:
             return obs
         out = (obs - self.rms.mean) / np.sqrt(self.rms.var + 1e-8)
-        return np.clip(out, -self.clip, self.clip).astype(np.float32)
+        # np.clip, without its Python wrapper (max then min: the same values, NaN kept)
+        np.maximum(out, -self.clip, out=out)
+        return np.minimum(out, self.clip, out=out).astype(np.float32)
 
     def state_dict(self) -> dict:
         return {"enabled": self.enabled, "clip": float(self.clip), "rms": self.rms.state_dict()}

@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 
 
@@ -27,6 +28,22 @@ def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, activation: str, ort
             nn.init.orthogonal_(lin.weight, out_gain if i == len(linears) - 1 else math.sqrt(2))
             nn.init.zeros_(lin.bias)
     return nn.Sequential(*layers)
+
+
+def forward_mlp(net: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """`net(x)` for an `mlp` (Linear, Tanh, ReLU layers), without nn.Module's per-call
+    dispatch (about 2 us a layer, which the small nets' arithmetic does not dwarf): the same
+    functions on the same weights, so the same numbers."""
+    for layer in net:
+        if isinstance(layer, nn.Linear):
+            x = F.linear(x, layer.weight, layer.bias)
+        elif isinstance(layer, nn.Tanh):
+            x = torch.tanh(x)
+        elif isinstance(layer, nn.ReLU):
+            x = torch.relu(x)
+        else:  # pragma: no cover - mlp makes no other layer
+            x = layer(x)
+    return x
 
 
 def flat_dim(space: gym.Space) -> int:
@@ -98,11 +115,11 @@ class Actor(nn.Module):
             self.log_std = nn.Parameter(torch.full(shape, float(log_std_init)))
 
     def _latent(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.body(obs)
+        return forward_mlp(self.body, obs) if isinstance(self.body, nn.Sequential) else obs
 
     def dist(self, obs: torch.Tensor) -> ActionDist:
         latent = self._latent(obs)
-        out = self.head(latent)
+        out = F.linear(latent, self.head.weight, self.head.bias)
         if self.discrete:
             return ActionDist(logits=out)
         if self.gsde:
@@ -137,7 +154,7 @@ class ValueCritic(nn.Module):
         self.net = mlp(obs_dim, tuple(hidden_sizes), 1, activation, ortho_init, 1.0)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(obs).squeeze(-1)
+        return forward_mlp(self.net, obs).squeeze(-1)
 
 
 class QCritic(nn.Module):

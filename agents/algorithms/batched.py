@@ -25,6 +25,7 @@ from torch import nn
 from ..buffers import explained_variance, gae, minibatches, td0_targets
 from ..config import BatchedConfig, HybridConfig, PPOConfig
 from ..objectives import hybrid_loss, ppo_clip_loss, ratio_diagnostic_tensors
+from ..optim import FlatAdam
 from ..policies import QCritic, ValueCritic
 from .base import Agent, schedule
 
@@ -44,12 +45,18 @@ class BatchedAgent(Agent):
         self.critic = self.make_critic()
         self.params = list(self.actor.parameters()) + list(self.critic.parameters())
         self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr, eps=cfg.adam_eps, foreach=True)
+        # torch's Adam and clip, bit for bit, over flat buffers: a few ops a step, not ~130
+        self.flat_optimizer = FlatAdam(self.optimizer, [list(self.actor.parameters()), list(self.critic.parameters())])
         self.lr_schedule = schedule(cfg.lr_schedule, cfg.lr)
         self.clip_schedule = schedule(cfg.clip_schedule, cfg.clip_eps)
         self.updates_done = 0  # by this agent object: a resumed leg warms its critic up again
 
     def _modules(self):
         return {"actor": self.actor, "critic": self.critic, "optimizer": self.optimizer}
+
+    def load_state_dict(self, state) -> None:
+        super().load_state_dict(state)
+        self.flat_optimizer.adopt_state()  # the loaded moments into the flat buffers
 
     # ----- what the algorithms choose ---------------------------------------------------
     def multiplier(self, q_hat: np.ndarray, baseline: np.ndarray) -> np.ndarray:
@@ -99,6 +106,7 @@ class BatchedAgent(Agent):
         clip_eps = max(self.clip_schedule(progress_remaining), 1e-3)
         self._update_policy = self.updates_policy(rollout) and self.updates_done >= cfg.critic_warmup
         self.updates_done += 1
+        self._segments = [0, 1] if self._update_policy else [1]
         for group in self.optimizer.param_groups:
             group["lr"] = lr
         stats: list[torch.Tensor] = []  # one row of STAT_KEYS per gradient step, read once at the end
@@ -156,14 +164,14 @@ class BatchedAgent(Agent):
         v_loss = self.value_loss(self.critic_prediction(mb["obs"], mb["actions"]), mb["returns"], mb["pred_old"], clip_eps)
         # pg - 0 * entropy is pg exactly, and its gradient adds -0.0: the same numbers without it
         loss = (pg_loss - cfg.ent_coef * entropy if cfg.ent_coef != 0 else pg_loss) + cfg.vf_coef * v_loss
-        self.optimizer.zero_grad(set_to_none=True)
+        self.flat_optimizer.zero_grad()
         loss.backward()
-        if not self._update_policy:
-            for p in self.actor.parameters():
-                p.grad = None  # Adam leaves a parameter without a gradient as it is (no momentum step)
+        # segment 0 is the actor, 1 the critic: a critic-only step leaves the actor's Adam
+        # state as it is, and its gradient out of the clip's norm (as a None grad would)
+        segments = self._segments
         if cfg.max_grad_norm > 0:
-            nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
-        self.optimizer.step()
+            self.flat_optimizer.clip_grad_norm_(cfg.max_grad_norm, segments)
+        self.flat_optimizer.step(segments)
         kl, cf = ratio_diagnostic_tensors(logp.detach(), mb["logp_old"], clip_eps)
         stats.append(torch.stack([pg_loss.detach(), v_loss.detach(), entropy.detach(), kl, cf]))
         return kl
