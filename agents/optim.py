@@ -57,6 +57,7 @@ class FlatAdam:
                 offset, index = offset + k, index + 1
             self.segments.append({"sl": slice(start, offset), "params": slice(first, index)})
         self.grads = [v[1] for v in self._views]
+        self._taken = [0] * len(self.segments)  # Adam steps per segment (as its step tensors count)
         self.zero_grad()
 
     # ----- gradients --------------------------------------------------------------------
@@ -71,11 +72,18 @@ class FlatAdam:
     def clip_grad_norm_(self, max_norm: float, segments: list[int]) -> None:
         """`nn.utils.clip_grad_norm_` over the parameters of `segments` (2-norm, foreach):
         per-tensor norms, the norm of their stack, then one scale of the segments' gradients."""
-        grads = [g for i in segments for g in self.grads[self.segments[i]["params"]]]
+        grads = self.grads if len(segments) == len(self.segments) else [g for i in segments for g in self.grads[self.segments[i]["params"]]]
         total_norm = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads, 2.0)), 2.0)
         clip_coef_clamped = torch.clamp(float(max_norm) / (total_norm + 1e-6), max=1.0)
-        for i in segments:
-            self.flat_grad[self.segments[i]["sl"]].mul_(clip_coef_clamped)
+        for sl in self._slices(segments):
+            self.flat_grad[sl].mul_(clip_coef_clamped)
+
+    def _slices(self, segments: list[int]) -> list[slice]:
+        """The flat ranges of `segments`: one range for all of them (elementwise ops give the
+        same numbers over one range or over its parts)."""
+        if len(segments) == len(self.segments):
+            return [slice(0, self.flat_grad.numel())]
+        return [self.segments[i]["sl"] for i in segments]
 
     # ----- the step -----------------------------------------------------------------------
     def step(self, segments: list[int]) -> None:
@@ -85,13 +93,19 @@ class FlatAdam:
         lr, (beta1, beta2), eps = group["lr"], group["betas"], group["eps"]
         state = self.optimizer.state
         for i in segments:
-            seg = self.segments[i]
-            sl, ps = seg["sl"], seg["params"]
+            ps = self.segments[i]["params"]
             if not state.get(self.params[ps.start]):  # (.get: the defaultdict would add an entry)
                 self._init_state(ps)
+        for i in segments:
+            self._taken[i] += 1
+        if len(segments) == len(self.segments) and len(set(self._taken)) == 1:
+            runs = [(slice(0, self.flat_grad.numel()), slice(0, len(self.params)))]  # all in step: one pass
+        else:
+            runs = [(self.segments[i]["sl"], self.segments[i]["params"]) for i in segments]
+        for sl, ps in runs:
             steps = self.flat_step[ps]
             steps.add_(1.0)
-            step = float(steps[0])  # every tensor of a segment steps together
+            step = float(steps[0])  # every tensor of a run has taken the same steps
             grad, exp_avg, exp_avg_sq = self.flat_grad[sl], self.flat_exp_avg[sl], self.flat_exp_avg_sq[sl]
             exp_avg.lerp_(grad, 1 - beta1)
             exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
@@ -130,3 +144,4 @@ class FlatAdam:
                 exp_avg.copy_(s["exp_avg"])
                 exp_avg_sq.copy_(s["exp_avg_sq"])
                 state[self.params[i]] = {**s, "step": self.flat_step[i], "exp_avg": exp_avg, "exp_avg_sq": exp_avg_sq}
+            self._taken[self.segments.index(seg)] = int(self.flat_step[ps.start])
