@@ -11,12 +11,16 @@ what sets the speed; with an idle second core, the overlapped wall time is about
 of the two processes' CPU.
 
     python bench/bench_train_cpu.py --steps 40960 --rounds 2
+    python bench/bench_train_cpu.py --learners sequential,sb3-ppo --set '{"batch_size": 1024}'
+
+``--set`` overrides the hybrid's preset (both collection modes); ``--learners`` picks the rows.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import os
 import sys
 import time
@@ -41,7 +45,7 @@ def process_cpu(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / TICK
 
 
-def ours(collection: str, warmup: int, steps: int) -> dict:
+def ours(collection: str, warmup: int, steps: int, overrides: dict | None = None) -> dict:
     marks = []
     made = {}
     real_init = train_module._Run.__init__
@@ -58,11 +62,11 @@ def ours(collection: str, warmup: int, steps: int) -> dict:
     train_module._Run.__init__ = init
     try:
         agents.train(ENV, "hybrid", seed=0, steps=warmup + steps, progress=False, tensorboard=False,
-                     overrides={"collection": collection}, callback=mark, callback_every=warmup)
+                     overrides={**(overrides or {}), "collection": collection}, callback=mark, callback_every=warmup)
     finally:
         train_module._Run.__init__ = real_init
     (s0, p0, c0, w0), (s1, p1, c1, w1) = marks[0], marks[-1]
-    n = (s1 - s0) / 1024
+    n = (s1 - s0) / 1024  # per 1,024 env steps, whatever the rollout shape
     return {"learner_cpu": (p1 - p0) / n, "collector_cpu": (c1 - c0) / n, "wall": (w1 - w0) / n}
 
 
@@ -82,26 +86,36 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=40_960)
     ap.add_argument("--warmup", type=int, default=10_240)
-    ap.add_argument("--rounds", type=int, default=1, help="repeat the three learners this many times")
+    ap.add_argument("--rounds", type=int, default=1, help="repeat the learners this many times")
+    ap.add_argument("--learners", default="sequential,overlapped,sb3-ppo",
+                    help="rows, in this order: sequential, overlapped (the hybrid preset's collection modes), sb3-ppo")
+    ap.add_argument("--set", type=json.loads, default=None, metavar="JSON",
+                    help='overrides of the hybrid preset, e.g. \'{"batch_size": 1024}\'')
     args = ap.parse_args()
+    wanted = args.learners.split(",")
+    if not set(wanted) <= {"sequential", "overlapped", "sb3-ppo"}:
+        ap.error(f"--learners: unknown {sorted(set(wanted) - {'sequential', 'overlapped', 'sb3-ppo'})}")
     torch.set_num_threads(1)
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     autogroup = Path("/proc/sys/kernel/sched_autogroup_enabled")
     print(f"autogroup scheduling: {autogroup.read_text().strip() if autogroup.exists() else 'n/a'}; "
-          f"{os.cpu_count()} cores", flush=True)
+          f"{os.cpu_count()} cores, this process may run on {sorted(os.sched_getaffinity(0))}; hybrid overrides: {args.set}", flush=True)
     print(f"{'learner':22s} {'learner CPU ms':>15s} {'collector CPU ms':>17s} {'total CPU ms':>13s} {'wall ms':>8s}  "
           f"(per 1,024 steps)  load average")
     for _ in range(args.rounds):
         rows = {}
-        for name, run in (("hybrid sequential", lambda: ours("sequential", args.warmup, args.steps)),
-                          ("hybrid overlapped", lambda: ours("overlapped", args.warmup, args.steps)),
-                          ("sb3-ppo", lambda: sb3(args.warmup, args.steps))):
+        runs = {"sequential": ("hybrid sequential", lambda: ours("sequential", args.warmup, args.steps, args.set)),
+                "overlapped": ("hybrid overlapped", lambda: ours("overlapped", args.warmup, args.steps, args.set)),
+                "sb3-ppo": ("sb3-ppo", lambda: sb3(args.warmup, args.steps))}
+        for name, run in (runs[w] for w in wanted):
             r = rows[name] = run()
             total = r["learner_cpu"] + r["collector_cpu"]
             print(f"{name:22s} {1000 * r['learner_cpu']:15.0f} {1000 * r['collector_cpu']:17.0f} {1000 * total:13.0f} "
                   f"{1000 * r['wall']:8.0f}  {os.getloadavg()[0]:.1f}", flush=True)
+        if "sb3-ppo" not in rows:
+            continue
         base = rows["sb3-ppo"]
-        for name in ("hybrid sequential", "hybrid overlapped"):
+        for name in (n for n in ("hybrid sequential", "hybrid overlapped") if n in rows):
             r = rows[name]
             idle = (f"; if the second core were idle (wall = the larger process's CPU, computed, not measured): "
                     f"{base['learner_cpu'] / max(r['learner_cpu'], r['collector_cpu']):.2f}x") if r["collector_cpu"] else ""

@@ -1,6 +1,7 @@
 """Where training time goes (issue 12): the driving preset, profiled, against raw env stepping.
 
     python bench/profile_driving.py [--steps 100000] [--profile-steps 50000] [--raw-steps 20000] [--seed 0]
+    python bench/profile_driving.py --ops --top 25     # torch.profiler's op table of one update
 
 Trains the shipped preset (``hybrid`` on ``drivesim/RandomTrack-v0``, 8 sync envs x 128 steps,
 10 epochs of 256) in-process through :func:`agents.train`, twice:
@@ -300,6 +301,24 @@ def update_costs(batch_sizes: list[int], seed: int) -> None:
               f"{best / grad_steps * 1e3:.2f} |  ({load()})")
 
 
+def update_ops(seed: int, top: int, **overrides) -> None:
+    """torch.profiler's table of one update of the preset on a fixed rollout: which ops a
+    gradient step spends its time in (self CPU time, so every op counts once)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    cfg = preset_config(**overrides)
+    collector = VectorEnvCollector(ENV, {}, cfg.num_envs, seed, cfg.vectorization)
+    agent = make_agent(ALGO, cfg, collector.observation_space, collector.action_space)
+    rollouts = [collector.collect(agent.act, cfg.n_steps) for _ in range(2)]
+    collector.close()
+    agent.learn(rollouts[0], 1.0)  # warm: the optimiser's state exists, as in training
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        agent.learn(rollouts[1], 1.0)
+    steps = cfg.n_epochs * -(-cfg.n_steps * cfg.num_envs // cfg.batch_size)
+    print(f"\nOps of one update ({steps} gradient steps of {cfg.batch_size}; under the profiler, {load()}):")
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=top))
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--steps", type=int, default=100_000, help="training steps of the timed pass")
@@ -308,9 +327,13 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=15, help="functions listed by cumulative and by self time")
     ap.add_argument("--batch-sizes", default="256,1024,2048", help="minibatch sizes of the update-cost table")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--ops", action="store_true", help="only print torch.profiler's op table of one update, then stop")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     print(f"profile_driving: {ALGO} preset on {ENV}, seed {args.seed}, torch threads 1 ({load()})")
+    if args.ops:
+        update_ops(args.seed, args.top)
+        return 0
 
     anchors = {"raw Track-v0": raw_env("drivesim/Track-v0", args.raw_steps, args.seed),
                "raw RandomTrack-v0": raw_env(ENV, args.raw_steps, args.seed),
