@@ -8,10 +8,12 @@ drives one lap trial on each of ``--heldout`` generated tracks never trained on 
 seeds from 1,000,000 up): success is a lap without touching a wall. A run reaches the
 target at the first evaluation with at least ``--target`` completion; its wall time is the
 training time up to then, evaluation excluded, for every learner alike. SB3 PPO uses the
-same rollout and optimiser settings as the presets (8 envs x 128 steps, 10 epochs of 256,
-lr 1e-4 linear, gamma 0.995, GAE 0.95, clip 0.2, initial action std e^-1) with ``VecNormalize`` for the observations,
-since this project's agents normalise observations too. One torch thread each (the driving
-presets collect in a second process while they learn: agents/pipeline.py).
+rollout and optimiser settings of the ppo preset (and of the hybrid preset until issue 12
+moved it to 16 envs x 64 steps, one minibatch of 1,024, lr 4e-4): 8 envs x 128 steps, 10
+epochs of 256, lr 1e-4 linear, gamma 0.995, GAE 0.95, clip 0.2, initial action std e^-1,
+with ``VecNormalize`` for the observations, since this project's agents normalise
+observations too. One torch thread each (``collection = "overlapped"`` would collect in a
+second process while learning: agents/pipeline.py; the presets collect and learn in turn).
 
 Issue 12's targets: ``--within 60`` counts the runs that reach the target within 60 s of
 training time, and every run's throughput (env steps per training second, evaluation
@@ -95,7 +97,7 @@ def run_ours(algo: str, seed: int, steps: int, every: int, tracks, reference, st
 
 
 def sb3_ppo(seed: int, env_kwargs: dict | None = None, n_envs: int = 8):
-    """SB3 PPO with the presets' rollout and optimiser settings on ``n_envs`` VecNormalize'd
+    """SB3 PPO with the ppo preset's rollout and optimiser settings on ``n_envs`` VecNormalize'd
     ``RandomTrack-v0`` envs with ``env_kwargs`` (also used by bench/robust_driver.py): (model, venv)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env

@@ -1,7 +1,8 @@
 """What a training step costs, in CPU and in wall time: the driving preset (``hybrid`` on
 ``drivesim/RandomTrack-v0``) collecting and learning in turn (``collection = "sequential"``)
 and collecting in a second process while learning (``"overlapped"``), against SB3 PPO with
-the same rollout shape (bench/bench_driving.py's), in the same run, one after the other.
+bench/bench_driving.py's settings (the ppo preset's: 8 envs x 128, 10 epochs of 256), in the
+same run, one after the other.
 
 Each learner trains ``--warmup`` steps first (process start, numba's cache, the first
 tracks), then ``--steps`` more; the figures are per 1,024 env steps (one rollout) over those:

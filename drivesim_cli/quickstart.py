@@ -30,7 +30,7 @@ from drivesim_cli.checks import seed as seed_type
 from drivesim_cli.checks import writable_dir
 
 DEFAULT_ENV = "drivesim/RandomTrack-v0"
-DEFAULT_STEPS = 1_000_000  # the pretrained driver's recipe: the same seed reproduces it
+DEFAULT_STEPS = 1_000_000  # the pretrained driver's budget (its recipe also pins the preset's earlier rollout shape)
 
 
 def add_quickstart_parser(sub) -> None:

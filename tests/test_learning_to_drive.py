@@ -18,7 +18,7 @@ def test_short_hybrid_run_improves_the_heldout_return(tmp_path):
             policy = state.policy()
             seen[state.steps] = summary(lap_trials(lambda env: policy, tracks))
 
-    budget = 61_440
+    budget = 245_760  # 240 rollouts: the 2,400 gradient steps that 61,440 env steps gave the preset before issue 12
     agents.train("drivesim/RandomTrack-v0", "hybrid", seed=0, steps=budget, out_dir=tmp_path, progress=False,
                  tensorboard=False, callback=evaluate, callback_every=1)
     first, last = seen[min(seen)], seen[max(seen)]
