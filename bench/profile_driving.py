@@ -1,10 +1,11 @@
 """Where training time goes (issue 12): the driving preset, profiled, against raw env stepping.
 
     python bench/profile_driving.py [--steps 100000] [--profile-steps 50000] [--raw-steps 20000] [--seed 0]
-    python bench/profile_driving.py --ops --top 25     # torch.profiler's op table of one update
+    python bench/profile_driving.py --ops --top 25 [--set JSON]    # torch.profiler's op table of one update
 
-Trains the shipped preset (``hybrid`` on ``drivesim/RandomTrack-v0``, 8 sync envs x 128 steps,
-10 epochs of 256) in-process through :func:`agents.train`, twice:
+Trains the shipped preset (``hybrid`` on ``drivesim/RandomTrack-v0``, its rollout shape: 16
+envs x 64 steps, 10 epochs of 1,024 since issue 12, 8 x 128 and 10 epochs of 256 before) in-process
+through :func:`agents.train`, twice:
 
 1. **timed**, with no profiler: a timer around the few entry points that split the loop
    (collector, vector-env step, drivesim step, reset, physics, rays, progress, policy call,
@@ -34,6 +35,7 @@ import cProfile
 import dataclasses
 import functools
 import io
+import json
 import os
 import pstats
 import sys
@@ -328,11 +330,13 @@ def main(argv=None) -> int:
     ap.add_argument("--batch-sizes", default="256,1024,2048", help="minibatch sizes of the update-cost table")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--ops", action="store_true", help="only print torch.profiler's op table of one update, then stop")
+    ap.add_argument("--set", type=json.loads, default={}, metavar="JSON",
+                    help='with --ops: overrides of the preset, e.g. \'{"batch_size": 256}\'')
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     print(f"profile_driving: {ALGO} preset on {ENV}, seed {args.seed}, torch threads 1 ({load()})")
     if args.ops:
-        update_ops(args.seed, args.top)
+        update_ops(args.seed, args.top, **args.set)
         return 0
 
     anchors = {"raw Track-v0": raw_env("drivesim/Track-v0", args.raw_steps, args.seed),
