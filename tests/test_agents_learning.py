@@ -28,7 +28,9 @@ def test_same_seed_same_run(tmp_path, algo, env, steps):
 @pytest.mark.slow
 def test_hybrid_learns_cartpole_within_a_small_budget():
     captured = {}
-    r = agents.train("CartPole-v1", "hybrid", seed=0, steps=30_000, progress=False, tensorboard=False,
+    # 40k steps: the preset solves CartPole in a median 30,720 (bench/RESULTS.md), and a 30k budget,
+    # at the edge, passed or failed (113) with the CPU's rounding; 40k reaches 500 with the pinned kernels
+    r = agents.train("CartPole-v1", "hybrid", seed=0, steps=40_000, progress=False, tensorboard=False,
                      callback=lambda s: captured.setdefault("p", s.policy()) and None, callback_every=10**9)
     returns = agents.evaluate(captured["p"], episodes=100, seed=123)
     assert returns.mean() >= 195, returns.mean()

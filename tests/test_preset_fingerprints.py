@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import agents  # noqa: E402
+import agents  # noqa: E402  (before torch: agents/portable.py pins its CPU kernels, as the tests run)
+import torch  # noqa: E402
 from agents.config import ONLINE_ALGORITHMS, PRESET_DIR, resolve_config  # noqa: E402
 
 RECORD = Path(__file__).parent / "data" / "preset_fingerprints.json"
