@@ -10,7 +10,6 @@
 Envs are chosen by Gymnasium id only; this package never imports drivesim or scenarios.
 """
 
-from . import portable  # noqa: F401  (first: pins torch's CPU kernels before torch loads)
 from .checkpoint import CheckpointError, check_compatible, load_checkpoint
 from .config import ALGORITHMS, ConfigError, make_config, resolve_config
 from .evaluate import DeterministicPolicy, evaluate, load_policy

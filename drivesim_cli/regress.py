@@ -126,6 +126,9 @@ def _checkpoint_driver(path: str):
 
 
 def run_regress(args) -> int:
+    from drivesim_cli.portable import pin
+
+    pin()  # before torch loads: trajectories (and their hashes) the same on every CPU as in the baselines
     import dataclasses
 
     import scenarios

@@ -22,7 +22,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import agents  # noqa: E402  (before torch: agents/portable.py pins its CPU kernels, as the tests run)
+from drivesim_cli.portable import pin  # noqa: E402
+
+pin()  # before torch loads, as tests/conftest.py does for the test session
+import agents  # noqa: E402
 import torch  # noqa: E402
 from agents.config import ONLINE_ALGORITHMS, PRESET_DIR, resolve_config  # noqa: E402
 
