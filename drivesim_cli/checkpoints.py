@@ -1,5 +1,6 @@
 """Checkpoint names the CLI understands beside paths: ``pretrained`` is the hybrid driver
-shipped with the package (trained by the command in ``drivesim_cli/pretrained/README.md``)."""
+shipped with the package, ``pretrained-robust`` the one for the randomised world (both made by
+the commands in ``drivesim_cli/pretrained/README.md``)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 from drivesim_cli import CLIError
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
-PRETRAINED = {"pretrained": "hybrid-driver.pt"}
+PRETRAINED = {"pretrained": "hybrid-driver.pt", "pretrained-robust": "hybrid-robust-driver.pt"}
 
 
 def resolve_checkpoint(name_or_path: str) -> Path:
