@@ -9,11 +9,15 @@ collect -> learn -> record episodes -> log -> callback until the budget is spent
 the checkpoint at the end whatever happens. A `RunState` is where a run stands (its
 counters, saved in every checkpoint); `resume` is `train(..., resume_from=RunState.from_checkpoint(ckpt))`.
 The run directory's files are described in agents/runlog.py.
+
+Why this module is long: the loop, the run's state and resuming (which config keys a resumed
+run may change, checked against its checkpoint) share `_Run` and `RunState`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import os
 import random
@@ -297,6 +301,17 @@ class _Run:
         self.history = _EpisodeHistory()
 
     def loop(self, budget: Budget, bar: tqdm, callback: Callable[[TrainState], bool | None] | None, callback_every: int) -> None:
+        # What exists when the loop starts (envs, tracks, networks, the modules of torch, numba
+        # and pymunk) lives as long as the run: frozen, the cyclic GC's full passes skip it
+        # (about 0.25 s each, one per ~50k steps of the driving preset, more early on). Reference
+        # counting still frees garbage; a cycle frozen here is collected after the run.
+        gc.freeze()
+        try:
+            self._loop(budget, bar, callback, callback_every)
+        finally:
+            gc.unfreeze()
+
+    def _loop(self, budget: Budget, bar: tqdm, callback: Callable[[TrainState], bool | None] | None, callback_every: int) -> None:
         state, agent = self.state, self.agent
         per_collect = agent.rollout_len * self.cfg.num_envs
         next_log, next_callback = state.steps + self.cfg.log_interval, state.steps + callback_every
@@ -320,6 +335,7 @@ class _Run:
                 next_callback = state.steps + callback_every
                 stop |= bool(callback(TrainState(agent, self.env_id, self.env_kwargs, state.steps, state.episodes,
                                                  state.train_seconds, save_checkpoint=self.save)))
+                gc.freeze()  # and what the callback made (an evaluation's tracks and envs)
             if stop:
                 return
 
