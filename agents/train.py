@@ -376,13 +376,9 @@ class _Run:
         """A full, resumable checkpoint (to `path`, else to the run directory's checkpoint.pt)."""
         if path is None and self.out is None:
             return None
-        check_finite(self.agent, {}, self.state.steps)  # never a NaN checkpoint over a good one
         col = self.collector
-        return save_checkpoint(path or self.out / "checkpoint.pt", {
-            "algo": self.algo, "env_id": self.env_id, "env_kwargs": self.env_kwargs, "config": to_dict(self.cfg),
-            "observation_space": space_spec(col.observation_space), "action_space": space_spec(col.action_space),
-            "agent": self.agent.state_dict(), "counters": self.state.counters(), "collector": col.describe(),
-        })
+        return write_run_checkpoint(path or self.out / "checkpoint.pt", self.algo, self.env_id, self.env_kwargs, self.cfg,
+                                    self.agent, self.state.counters(), col.describe())
 
     def result(self, budget: Budget, checkpoint: Path | None) -> TrainResult:
         state, history = self.state, self.history
@@ -398,6 +394,19 @@ class _Run:
     def close(self) -> None:
         self.log.close()
         self.close_collector()
+
+
+def write_run_checkpoint(path: str | Path, algo: str, env_id: str, env_kwargs: dict[str, Any], cfg: CommonConfig, agent,
+                         counters: dict[str, Any], collector: dict[str, Any]) -> Path:
+    """A run's checkpoint in the format `load_checkpoint`, `RunState.from_checkpoint` and
+    `--init-from` read, written atomically; a DivergenceError instead of a non-finite agent
+    (never a NaN checkpoint over a good one)."""
+    check_finite(agent, {}, int(counters["steps"]))
+    return save_checkpoint(path, {
+        "algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "config": to_dict(cfg),
+        "observation_space": space_spec(agent.observation_space), "action_space": space_spec(agent.action_space),
+        "agent": agent.state_dict(), "counters": counters, "collector": collector,
+    })
 
 
 # Config keys a resumed run may change in its config.toml: those read afresh at every update (the

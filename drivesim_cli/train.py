@@ -185,11 +185,9 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
 
     import drivesim
     from agents.algorithms import make_agent
-    from agents.checkpoint import save_checkpoint, space_spec
-    from agents.config import to_dict
     from agents.imitation import ImitationConfig, imitate
     from agents.rollout import make_vector_env
-    from agents.train import RunState, seed_everything
+    from agents.train import RunState, seed_everything, write_run_checkpoint
 
     seed_everything(args.seed)
     envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
@@ -228,10 +226,8 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
     state = RunState(seed=args.seed, agent=agent.state_dict(), env_id=args.env, observation_space=obs_space,
                      action_space=act_space, train_seconds=seconds)
     # the imitation's own driver, before RL touches it (drivesim eval --checkpoint RUN/imitation.pt)
-    save_checkpoint(out / "imitation.pt", {
-        "algo": args.algo, "env_id": args.env, "env_kwargs": env_kwargs, "config": to_dict(cfg),
-        "observation_space": space_spec(obs_space), "action_space": space_spec(act_space), "agent": state.agent,
-        "counters": {**state.counters(), "imitation_steps": steps}, "collector": {"imitation": "dagger"}})
+    write_run_checkpoint(out / "imitation.pt", args.algo, args.env, env_kwargs, cfg, agent,
+                         {**state.counters(), "imitation_steps": steps}, {"imitation": "dagger"})
     echo(f"imitation: {steps:,} labelled steps in {seconds:.0f} s (its driver: {out / 'imitation.pt'}); RL follows")
     return state, cfg, None
 
