@@ -9,8 +9,9 @@ reward, episode end and observation. The per-sub-env Python left per step is rea
 contact counters that Chipmunk's callbacks update.
 
 A sub-env is fast for an episode when it has no traffic, no ray hit info, no motion or grip
-readings and no rendering (the settings drawn at its reset decide; an actuator delay and sensor noise or dropout go
-through the env's own ``_delay`` and ``_noisy``, with its random stream); the others are
+readings and no rendering (the settings drawn at its reset decide; an actuator delay and
+sensor noise or dropout go through the env's own ``_delay`` and ``_noisy``, with its random
+stream); the others are
 stepped by ``DriveEnv.step`` itself. The rare cases the kernels leave to the
 env (a non-finite state, a car off the track, a projection that lost its segment, a tie in
 the nearest-wall query) are finished by the env's own code for that sub-env: its state is

@@ -28,7 +28,8 @@ Contract (Gymnasium 1.x vector API):
 Where the speed comes from: see :mod:`drivesim._batch` (the fast path: every car's tyre model
 and the physics steps in one compiled call, every ray at once, one observation array).
 Sub-envs whose settings the fast path does not cover (traffic, ray hit info, motion or grip
-readings, rendering) are stepped one by one through ``DriveEnv.step``: the same results, without the speed.
+readings, rendering) are stepped one by one through ``DriveEnv.step``: the same results,
+without the speed.
 """
 
 from __future__ import annotations
