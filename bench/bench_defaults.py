@@ -165,6 +165,9 @@ def main() -> int:
     p.add_argument("--jobs", type=int, default=2, help="runs in parallel, one process each")
     p.add_argument("--json", type=Path)
     p.add_argument("--table", type=Path, metavar="JSON", help="print the tables of a (possibly partial) --json file and exit")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the runs already in --json (same agent, env, seed and budget) and run only the missing ones: "
+                        "a 1M-step SB3 run takes 20-30 min, and a run's scores do not depend on what ran beside it")
     args = p.parse_args()
     if args.table:
         data = json.loads(args.table.read_text())
@@ -184,6 +187,16 @@ def main() -> int:
     jobs = [(a, e, s, budgets[e], args.eval_episodes) for s in range(args.seeds) for e in envs for a in AGENTS]
     preset_jobs = [(e, s) for e in PRESET_RECORD for s in range(args.preset_seeds)]
     results, presets = [], []
+    if args.resume:
+        if not (args.json and args.json.exists()):
+            p.error("--resume needs an existing --json file")
+        done = json.loads(args.json.read_text())
+        results = [r for r in done["results"] if (r["agent"], r["env"], r["seed"], r["steps"]) in {j[:4] for j in jobs}]
+        presets = [r for r in done["presets"] if (r["env"], r["seed"]) in set(preset_jobs)]
+        kept = {(r["agent"], r["env"], r["seed"], r["steps"]) for r in results}
+        jobs = [j for j in jobs if j[:4] not in kept]
+        preset_jobs = [j for j in preset_jobs if j not in {(r["env"], r["seed"]) for r in presets}]
+        print(f"--resume: {len(results)} runs and {len(presets)} preset runs kept from {args.json}, {len(jobs)} + {len(preset_jobs)} to run", flush=True)
 
     def save():
         if args.json:  # after every run, so that an interrupted benchmark keeps what it measured
