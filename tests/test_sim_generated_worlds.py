@@ -1,0 +1,194 @@
+"""Generated tracks, their worlds and the trajectories driven on them are exactly as recorded.
+
+A new track is generated at every reset of ``drivesim/RandomTrack-v0``, so the generator, the
+world build (walls, the query copy, the batched env's packed geometry) and the trajectories
+are on the training loop's critical path, and a speed-up there must change no number:
+
+- the generator's accept/reject decision of every draw is the one of the plain algorithm (every
+  draw through :meth:`Track.from_points`, the generator before its cheap pre-check), compared
+  here for many seeds, on any CPU;
+- SHA-256 digests of the tracks, worlds and packed geometry of generated and built-in tracks, and
+  of seeded batched and lone trajectories with many resets, match
+  ``tests/data/generated_worlds.json`` (recorded on an x86-64 CPU without AVX-512, as the preset
+  fingerprints are; numpy's vectorised transcendental functions may round differently elsewhere).
+
+    python tests/test_sim_generated_worlds.py      # record the digests of the current code
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import drivesim  # noqa: E402,F401  (registers the envs)
+from drivesim._batch import FAST_PATH_AVAILABLE, pack_geometry  # noqa: E402
+from drivesim.polyline import simplify_closed  # noqa: E402
+from drivesim.tracks import Track, TrackError, generate_track, list_tracks, load_track  # noqa: E402
+from drivesim.world import World  # noqa: E402
+
+RECORD = Path(__file__).parent / "data" / "generated_worlds.json"
+#: generated tracks whose worlds are recorded: the first seeds, the 20 held-out tracks of the
+#: driving benchmark (seeds from 1,000,000) and seeds spread over the training range
+WORLD_SEEDS = list(range(60)) + list(range(1_000_000, 1_000_020)) + [int(s) for s in
+                                                                       np.random.default_rng(12).integers(0, 1_000_000, 40)]
+TRAJECTORY_STEPS = 1500
+
+
+def reference_generate_track(seed: int) -> Track:
+    """The generator as it was before its cheap pre-check: every draw through ``Track.from_points``."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        k = int(rng.integers(8, 15))
+        base = rng.uniform(90.0, 170.0)
+        ang = 2 * np.pi * (np.arange(k) + rng.uniform(-0.3, 0.3, k)) / k
+        rad = base * rng.uniform(0.35, 1.0, k)
+        width = float(rng.uniform(10.0, 14.0))
+        pts = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+        pts = np.round(pts, 2)
+        if rng.random() < 0.5:
+            pts = pts[::-1]
+        pts = np.roll(pts, -int(rng.integers(0, k)), axis=0)
+        try:
+            return Track.from_points(f"random:{seed}", width, pts, description=f"generated from seed {seed}",
+                                     source=f"random:{seed}", min_radius=max(12.0, width))
+        except TrackError:
+            pass
+    raise AssertionError(f"no valid track for seed {seed}")
+
+
+def _digest(h, value) -> None:
+    if isinstance(value, dict):
+        for key in sorted(value, key=str):
+            h.update(str(key).encode())
+            _digest(h, value[key])
+    elif isinstance(value, (list, tuple)):
+        h.update(f"[{len(value)}".encode())
+        for item in value:
+            _digest(h, item)
+    elif isinstance(value, np.ndarray):
+        h.update(f"{value.dtype}{value.shape}".encode())
+        if value.dtype == object:
+            _digest(h, value.tolist())
+        else:
+            h.update(np.ascontiguousarray(value).tobytes())
+    else:
+        h.update(repr(value).encode())
+
+
+def track_fields(t: Track) -> list:
+    return [t.name, t.width, t.control_points, t.centerline, t.obstacles, t.start, t.start_pose, t.length, t.seg_len,
+            t.cum_s, t.tangents, t.normals, t.headings, t.curvature, t.description, t.source, t.traffic]
+
+
+def world_digest(spec: str) -> str:
+    """The track ``spec`` (a built-in name or ``random:SEED``), its world and its packed geometry."""
+    h = hashlib.sha256()
+    env = gym.make("drivesim/Track-v0", track=spec).unwrapped
+    world = env.world
+    _digest(h, track_fields(world.track))
+    _digest(h, [world.segments, world.polys, world.bounds, world.corridor])
+    if FAST_PATH_AVAILABLE:
+        _digest(h, pack_geometry(env))
+    env.close()
+    return h.hexdigest()
+
+
+def trajectory_digest(kind: str, seed: int) -> str:
+    """A seeded run of ``RandomTrack-v0`` with random, mostly forward actions (many crashes and
+    resets, so many new tracks): every output of every step."""
+    if kind == "batched":
+        envs = gym.make_vec("drivesim/RandomTrack-v0", num_envs=6, vectorization_mode="vector_entry_point")
+    else:
+        envs = gym.vector.SyncVectorEnv([lambda: gym.make("drivesim/RandomTrack-v0")],
+                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    rng = np.random.default_rng(seed)
+    h = hashlib.sha256()
+    _digest(h, envs.reset(seed=seed))
+    for _ in range(TRAJECTORY_STEPS):
+        a = rng.uniform(-1.0, 1.0, (envs.num_envs, 2))
+        a[:, 1] = 0.3 + 0.7 * np.abs(a[:, 1])
+        _digest(h, envs.step(a))
+    envs.close()
+    return h.hexdigest()
+
+
+def record() -> dict:
+    return {"worlds": {spec: world_digest(spec) for spec in list_tracks() + [f"random:{s}" for s in WORLD_SEEDS]},
+            "trajectories": {f"{kind}:{seed}": trajectory_digest(kind, seed) for kind in ("batched", "lone")
+                             for seed in (0, 7)}}
+
+
+def test_the_generator_decides_every_draw_as_the_plain_algorithm():
+    for seed in list(range(300)) + list(range(1_000_000, 1_000_040)) + [2**31 - 1, 987654321]:
+        got, want = generate_track.__wrapped__(seed), reference_generate_track(seed)
+        assert got.width == want.width, seed
+        assert np.array_equal(got.control_points, want.control_points), seed
+        assert np.array_equal(got.centerline, want.centerline), seed
+
+
+def test_the_wall_simplification_keeps_the_same_vertices_as_the_plain_loop():
+    for spec in list_tracks() + [f"random:{s}" for s in range(40)]:
+        track = load_track(spec)
+        for offset in (track.half_width + 0.5, track.half_width, 0.0):
+            for edge in track.edges(offset):
+                assert np.array_equal(simplify_closed(edge, 0.02), _plain_simplify_closed(edge, 0.02)), spec
+
+
+def _plain_simplify_closed(pts: np.ndarray, tol: float, max_run: int = 24) -> np.ndarray:
+    """The wall simplification as a plain Python loop (the compiled one must keep the same vertices)."""
+    import math
+
+    p = pts.tolist()
+    n = len(p)
+    keep = [0]
+    i = 0
+    while True:
+        ax, ay = p[i]
+        best = i + 1
+        for j in range(i + 2, min(i + max_run, n) + 1):
+            bx, by = p[j % n]
+            dx, dy = bx - ax, by - ay
+            length = math.hypot(dx, dy)
+            if length < 1e-9:
+                break
+            if any(abs((qx - ax) * dy - (qy - ay) * dx) > tol * length for qx, qy in p[i + 1:j]):
+                break
+            best = j
+        if best >= n:
+            break
+        keep.append(best)
+        i = best
+    return pts[keep]
+
+
+@pytest.fixture(scope="module")
+def recorded() -> dict:
+    assert RECORD.exists(), f"no recorded digests: record them (python {__file__})"
+    return json.loads(RECORD.read_text())
+
+
+@pytest.mark.parametrize("chunk", range(4))
+def test_tracks_worlds_and_packed_geometry_are_as_recorded(recorded, chunk):
+    specs = sorted(recorded["worlds"])[chunk::4]
+    wrong = [spec for spec in specs if world_digest(spec) != recorded["worlds"][spec]]
+    assert not wrong, f"tracks or worlds no longer as recorded: {wrong}"
+
+
+@pytest.mark.parametrize("run", ["batched:0", "batched:7", "lone:0", "lone:7"])
+def test_random_track_trajectories_are_as_recorded(recorded, run):
+    kind, seed = run.split(":")
+    assert trajectory_digest(kind, int(seed)) == recorded["trajectories"][run], f"{run} no longer as recorded"
+
+
+if __name__ == "__main__":
+    RECORD.parent.mkdir(parents=True, exist_ok=True)
+    RECORD.write_text(json.dumps(record(), indent=1, sort_keys=True) + "\n")
+    print(f"recorded {RECORD}")
