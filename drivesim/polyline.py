@@ -78,7 +78,21 @@ def vertex_curvature(pts: np.ndarray) -> np.ndarray:
 
 def simplify_closed(pts: np.ndarray, tol: float = 0.02, max_run: int = 24) -> np.ndarray:
     """Drop vertices of the closed polyline ``pts`` while every dropped vertex stays within
-    ``tol`` metres of the chord that replaces it (at most ``max_run`` segments merged)."""
+    ``tol`` metres of the chord that replaces it (at most ``max_run`` segments merged).
+
+    Compiled (:mod:`drivesim._track_kernels`: a new track's walls at every reset); the vertices
+    kept are those of the plain loop, :func:`_simplify_closed_loop`, which decides the rare
+    comparisons that came too close for the compiled one to be sure of."""
+    from ._track_kernels import simplify_closed_keep  # numba: imported on first use
+
+    keep, unsure = simplify_closed_keep(np.ascontiguousarray(pts, dtype=np.float64), float(tol), int(max_run), 1e-9)
+    if unsure:
+        return _simplify_closed_loop(pts, tol, max_run)
+    return pts[keep]
+
+
+def _simplify_closed_loop(pts: np.ndarray, tol: float = 0.02, max_run: int = 24) -> np.ndarray:
+    """:func:`simplify_closed` as a plain Python loop (chord lengths by ``math.hypot``)."""
     p = pts.tolist()
     n = len(p)
     keep = [0]

@@ -545,8 +545,15 @@ def generate_track(seed: int) -> Track:
     driven clockwise or anticlockwise, starting at any control point; invalid draws are
     redrawn from the same seeded generator.
     """
+    from ._track_kernels import max_smoothed_curvature  # numba: imported on first use
+
     seed = int(seed)
     rng = np.random.default_rng(seed)
+
+    def build(pts: np.ndarray, width: float) -> Track:
+        return Track.from_points(f"random:{seed}", width, pts, description=f"generated from seed {seed}",
+                                 source=f"random:{seed}", min_radius=max(12.0, width))
+
     last: Exception | None = None
     for _ in range(200):
         k = int(rng.integers(8, 15))
@@ -559,9 +566,21 @@ def generate_track(seed: int) -> Track:
         if rng.random() < 0.5:  # clockwise half of the time
             pts = pts[::-1]
         pts = np.roll(pts, -int(rng.integers(0, k)), axis=0)  # start anywhere
+        # most draws curve too tightly: reject those without building them when the compiled
+        # estimate of _check_curvature's measure is clearly past the limit (1e-9 relative: far
+        # beyond its rounding), so that from_points decides every other draw, as it always did
+        # (a closing point equal to the first, which from_points drops, is left to from_points)
+        limit = 1.0 / max(width / 2, max(12.0, width))
+        if (pts[0] != pts[-1]).any() and max_smoothed_curvature(np.ascontiguousarray(pts), SAMPLE_SPACING) > limit * (1.0 + 1e-9):
+            last = None
+            continue
         try:
-            return Track.from_points(f"random:{seed}", width, pts, description=f"generated from seed {seed}",
-                                     source=f"random:{seed}", min_radius=max(12.0, width))
+            return build(pts, width)
+        except TrackError as e:
+            last = e
+    if last is None:  # the last draw was rejected unbuilt: its error, as from_points words it
+        try:
+            build(pts, width)
         except TrackError as e:
             last = e
     raise RuntimeError(f"generate_track({seed}): no valid track after 200 draws ({last})")

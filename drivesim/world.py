@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import weakref
 from typing import Any
 
 import numpy as np
@@ -207,21 +208,68 @@ class World:
             for a, b in zip(edge.tolist(), nxt.tolist()):
                 segments.append((tuple(a), tuple(b)))
         polys = [[tuple(p) for p in ob.corners().tolist()] for ob in self.obstacles]
-        shapes = [pymunk.Segment(static, a, b, WALL_RADIUS) for a, b in segments]
-        shapes += [pymunk.Poly(static, corners) for corners in polys]
-        _configure_static(shapes, len(segments))
+        if _RAW:  # the walls as bare Chipmunk shapes (see _add_bare_walls), added before the obstacles as before
+            self.wall_stand_in = _add_bare_walls(space, segments)
+            shapes = [pymunk.Poly(static, corners) for corners in polys]
+            _configure_static(shapes, 0)
+        else:  # pragma: no cover
+            shapes = [pymunk.Segment(static, a, b, WALL_RADIUS) for a, b in segments]
+            shapes += [pymunk.Poly(static, corners) for corners in polys]
+            _configure_static(shapes, len(segments))
         space.add(*shapes)
         # rays are cast in a query-only copy of the static world, indexed by a spatial hash
         # (see drivesim.sensors); the physics space keeps its bounding-box tree (cheap steps)
         self.ray_space = QuerySpace(segments, WALL_RADIUS, polys, 4.0, max(1000, 4 * len(shapes)))
         self.segments, self.polys = segments, polys  # the shapes' data (drivesim._batch packs them)
-        self.obstacle_shapes = shapes[len(segments):]
+        self.obstacle_shapes = shapes[len(shapes) - len(polys):]
         self.contacts = Contacts()
         space.on_collision(COLL_CAR, COLL_STATIC, begin=self.contacts.begin, separate=self.contacts.separate)
         space.on_collision(COLL_CAR, COLL_TRAFFIC, begin=self.contacts.begin, separate=self.contacts.separate)
         self.space = space
         self.bounds = track.bounds(margin=10.0)
         self.corridor = track.half_width + 2.0
+
+
+def _add_bare_walls(space: pymunk.Space, segments: list) -> pymunk.Segment:
+    """Add the wall ``segments`` to ``space`` as bare Chipmunk shapes, with the settings of
+    :func:`_configure_static` and in the same order, so the same physics: building a pymunk
+    ``Segment`` object for each of a track's ~450 walls was most of a new world's cost (at every
+    reset of ``RandomTrack-v0``). They are freed when ``space`` is.
+
+    Returns their stand-in: one pymunk ``Segment`` with the same settings, outside the space,
+    that every wall's user data points to, so that pymunk, asked for a wall (``arbiter.shapes``
+    in the contact callbacks, a query's ``shape``), gets a pymunk shape with the wall's
+    collision type, filter, friction and elasticity. Its endpoints are not the wall's."""
+    body = space.static_body
+    stand_in = pymunk.Segment(body, (0.0, 0.0), (1.0, 0.0), WALL_RADIUS)
+    _configure_static([stand_in], 1)
+    cs, cbody, handle = space._space, body._body, stand_in._h
+    wall_filter = _lib.cpShapeGetFilter(stand_in._shape)
+    new, friction, elasticity, kind = _lib.cpSegmentShapeNew, _lib.cpShapeSetFriction, _lib.cpShapeSetElasticity, _lib.cpShapeSetCollisionType
+    set_filter, set_data, add = _lib.cpShapeSetFilter, _lib.cpShapeSetUserData, _lib.cpSpaceAddShape
+    walls = []
+    for a, b in segments:
+        sh = new(cbody, a, b, WALL_RADIUS)
+        friction(sh, 0.5)
+        elasticity(sh, 0.2)
+        kind(sh, COLL_STATIC)
+        set_filter(sh, wall_filter)
+        set_data(sh, handle)
+        add(cs, sh)
+        walls.append(sh)
+    weakref.finalize(space, _free_bare_shapes, walls, stand_in)  # before pymunk frees the space itself
+    return stand_in
+
+
+def _free_bare_shapes(shapes: list, stand_in: pymunk.Shape) -> None:
+    """Remove ``shapes`` (bare Chipmunk shapes) from their space and free them; ``stand_in``, the
+    pymunk shape their user data points to, is kept alive until then."""
+    remove, space_of, free = _lib.cpSpaceRemoveShape, _lib.cpShapeGetSpace, _lib.cpShapeFree
+    for sh in shapes:
+        sp = space_of(sh)
+        if sp != _ffi.NULL:
+            remove(sp, sh)
+        free(sh)
 
 
 def _configure_static(shapes: list, n_walls: int) -> None:
