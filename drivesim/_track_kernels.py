@@ -2,13 +2,15 @@
 
 Every reset of ``drivesim/RandomTrack-v0`` generates a track (most of the generator's draws are
 rejected as too tightly curved, about 11 a track) and simplifies its two walls; in numpy and
-Python these cost milliseconds, compiled microseconds. Neither kernel decides anything alone,
-so neither can change a number:
+Python these cost milliseconds, compiled microseconds. None of them changes a number:
 
-- :func:`max_smoothed_curvature` estimates what ``drivesim.tracks._check_curvature`` measures
+- :func:`curves_tighter_than` estimates what ``drivesim.tracks._check_curvature`` measures
   (the largest curvature of the Catmull-Rom resampling, smoothed over 3 samples); the generator
   rejects a draw without building it only when the estimate is clearly past the limit, and
   every other draw goes through ``Track.from_points`` as before;
+- :func:`crossing_candidates` is :func:`drivesim.polyline.crossing_pairs`'s search as a loop:
+  the same pairs tested by the same arithmetic (subtractions, products and comparisons, exact
+  in IEEE floats and not fused by numba), so the same pairs found;
 - :func:`simplify_closed_keep` runs the loop of :func:`drivesim.polyline.simplify_closed` with
   ``sqrt`` where Python uses ``math.hypot`` (the two may differ in the last bit) and says when a
   comparison came close enough for that bit to matter; the caller then runs the Python loop.
@@ -26,10 +28,11 @@ from numba import njit
 
 
 @njit(cache=True)
-def max_smoothed_curvature(pts, spacing):
-    """The largest ``(|k[i-1]| + |k[i]| + |k[i+1]|) / 3`` over the vertex curvatures ``k`` of the
-    centripetal Catmull-Rom spline through the closed polygon ``pts`` (n, 2), sampled as
-    :func:`drivesim.polyline.catmull_rom_closed` samples it; NaN if any is NaN."""
+def curves_tighter_than(pts, spacing, limit):
+    """True when some ``(|k[i-1]| + |k[i]| + |k[i+1]|) / 3`` exceeds ``limit``, over the vertex
+    curvatures ``k`` of the centripetal Catmull-Rom spline through the closed polygon ``pts``
+    (n, 2), sampled as :func:`drivesim.polyline.catmull_rom_closed` samples it (False if a NaN
+    comes first)."""
     n = pts.shape[0]
     counts = np.empty(n, np.int64)
     total = 0
@@ -60,20 +63,86 @@ def max_smoothed_curvature(pts, spacing):
                 b2 = (t3 - t) / (t3 - t1) * a2 + (t - t1) / (t3 - t1) * a3
                 xy[row, c] = (t2 - t) / (t2 - t1) * b1 + (t - t1) / (t2 - t1) * b2
             row += 1
+    # segment s runs from sample s to s + 1: its direction and length, each computed once
+    angle = np.empty(total)
+    length = np.empty(total)
+    for i in range(total):
+        j = (i + 1) % total
+        dx, dy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
+        angle[i] = math.atan2(dy, dx)
+        length[i] = math.hypot(dx, dy)
+    # vertex i turns from segment i - 1 to segment i; judged in order, stopping at the first excess
     curv = np.empty(total)
     for i in range(total):
-        h, j = (i - 1) % total, (i + 1) % total
-        ix, iy = xy[i, 0] - xy[h, 0], xy[i, 1] - xy[h, 1]
-        ox, oy = xy[j, 0] - xy[i, 0], xy[j, 1] - xy[i, 1]
-        turn = (math.atan2(oy, ox) - math.atan2(iy, ix) + math.pi) % (2 * math.pi) - math.pi
-        curv[i] = abs(turn / (0.5 * (math.hypot(ix, iy) + math.hypot(ox, oy))))
-    best = 0.0
-    for i in range(total):
+        h = (i - 1) % total
+        turn = (angle[i] - angle[h] + math.pi) % (2 * math.pi) - math.pi
+        curv[i] = abs(turn / (0.5 * (length[h] + length[i])))
+        if i >= 2:
+            k3 = (curv[i - 2] + curv[i - 1] + curv[i]) / 3
+            if k3 > limit:
+                return True
+            if k3 != k3:
+                return False
+    for i in (0, total - 1):  # the two smoothing windows that wrap round
         k3 = (curv[(i - 1) % total] + curv[i] + curv[(i + 1) % total]) / 3
-        if k3 != k3:
-            return k3
-        best = max(best, k3)
-    return best
+        if k3 > limit:
+            return True
+    return False
+
+
+@njit(cache=True)
+def crossing_candidates(p0, p1, order, adjacent, n, ring):
+    """The crossing pairs of :func:`drivesim.polyline.crossing_pairs` (its arguments, with
+    ``order`` the stable sort of the segments by their left ends), as (k, 2) rows ``(i, j)``,
+    ``i < j``, unsorted: every pair whose closed bounding boxes overlap, not within ``adjacent``
+    of each other on the same ring, tested by :func:`drivesim.polyline.segments_cross` with the
+    earlier in ``order`` as its first segment (the test is not symmetric when one segment's ends
+    are both on the other's line)."""
+    m = p0.shape[0]
+    lo = np.empty((m, 2))
+    hi = np.empty((m, 2))
+    for i in range(m):
+        for c in range(2):
+            lo[i, c] = min(p0[i, c], p1[i, c])
+            hi[i, c] = max(p0[i, c], p1[i, c])
+    out = np.empty((16, 2), np.int64)
+    found = 0
+    for sa in range(m):
+        a = order[sa]
+        for sb in range(sa + 1, m):
+            b = order[sb]
+            if not lo[b, 0] <= hi[a, 0]:
+                break  # sorted by left end: no later segment reaches back to a
+            if not (lo[b, 1] <= hi[a, 1] and hi[b, 1] >= lo[a, 1]):
+                continue
+            if ring[a] == ring[b]:
+                d = abs(a % n - b % n)
+                if min(d, n - d) <= adjacent:
+                    continue
+            if _segments_cross(p0[a, 0], p0[a, 1], p1[a, 0], p1[a, 1], p0[b, 0], p0[b, 1], p1[b, 0], p1[b, 1]):
+                if found == out.shape[0]:
+                    grown = np.empty((2 * found, 2), np.int64)
+                    grown[:found] = out
+                    out = grown
+                out[found, 0] = min(a, b)
+                out[found, 1] = max(a, b)
+                found += 1
+    return out[:found]
+
+
+@njit(cache=True)
+def _orient(px, py, qx, qy, rx, ry):
+    return (qx - px) * (ry - py) - (qy - py) * (rx - px)
+
+
+@njit(cache=True)
+def _segments_cross(a0x, a0y, a1x, a1y, b0x, b0y, b1x, b1y):
+    """:func:`drivesim.polyline.segments_cross` for one pair: the same operations, in order."""
+    o1 = _orient(a0x, a0y, a1x, a1y, b0x, b0y)
+    o2 = _orient(a0x, a0y, a1x, a1y, b1x, b1y)
+    o3 = _orient(b0x, b0y, b1x, b1y, a0x, a0y)
+    o4 = _orient(b0x, b0y, b1x, b1y, a1x, a1y)
+    return (o1 * o2 <= 0) and (o3 * o4 <= 0) and not (o1 == 0 and o2 == 0)
 
 
 @njit(cache=True)

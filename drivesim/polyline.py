@@ -31,9 +31,27 @@ def crossing_pairs(p0: np.ndarray, p1: np.ndarray, adjacent: int, closed_n: int 
     """Index pairs (i < j), sorted, of segments p0[i]-p1[i] and p0[j]-p1[j] that cross, skipping
     pairs within ``adjacent`` indices of each other on the same ring (rings of length closed_n).
 
-    Sweep on x: segments sorted by their left end are compared, a chunk at a time, only with
-    the later ones that start before the chunk's right-most end.
-    """
+    Compiled (:func:`drivesim._track_kernels.crossing_candidates`: every new track's edges are
+    checked at every reset); finite input only, else :func:`_crossing_pairs_sweep`, the numpy
+    sweep it replaces, which finds the same pairs."""
+    p0 = np.ascontiguousarray(p0, dtype=np.float64)
+    p1 = np.ascontiguousarray(p1, dtype=np.float64)
+    if not (np.isfinite(p0).all() and np.isfinite(p1).all()):
+        return _crossing_pairs_sweep(p0, p1, adjacent, closed_n, ring_ids, first_only)
+    from ._track_kernels import crossing_candidates  # numba: imported on first use
+
+    m = len(p0)
+    ring = np.zeros(m, dtype=np.int64) if ring_ids is None else np.ascontiguousarray(ring_ids, dtype=np.int64)
+    order = np.argsort(np.minimum(p0[:, 0], p1[:, 0]), kind="stable")
+    found = sorted(map(tuple, crossing_candidates(p0, p1, order, int(adjacent), int(closed_n or m), ring).tolist()))
+    return found[:1] if first_only else found
+
+
+def _crossing_pairs_sweep(p0: np.ndarray, p1: np.ndarray, adjacent: int, closed_n: int | None = None,
+                          ring_ids: np.ndarray | None = None, first_only: bool = True) -> list[tuple[int, int]]:
+    """:func:`crossing_pairs` in numpy. Sweep on x: segments sorted by their left end are
+    compared, a chunk at a time, only with the later ones that start before the chunk's
+    right-most end."""
     m = len(p0)
     lo = np.minimum(p0, p1)
     hi = np.maximum(p0, p1)

@@ -545,7 +545,7 @@ def generate_track(seed: int) -> Track:
     driven clockwise or anticlockwise, starting at any control point; invalid draws are
     redrawn from the same seeded generator.
     """
-    from ._track_kernels import max_smoothed_curvature  # numba: imported on first use
+    from ._track_kernels import curves_tighter_than  # numba: imported on first use
 
     seed = int(seed)
     rng = np.random.default_rng(seed)
@@ -571,7 +571,7 @@ def generate_track(seed: int) -> Track:
         # beyond its rounding), so that from_points decides every other draw, as it always did
         # (a closing point equal to the first, which from_points drops, is left to from_points)
         limit = 1.0 / max(width / 2, max(12.0, width))
-        if (pts[0] != pts[-1]).any() and max_smoothed_curvature(np.ascontiguousarray(pts), SAMPLE_SPACING) > limit * (1.0 + 1e-9):
+        if (pts[0] != pts[-1]).any() and curves_tighter_than(np.ascontiguousarray(pts), SAMPLE_SPACING, limit * (1.0 + 1e-9)):
             last = None
             continue
         try:

@@ -142,6 +142,32 @@ def test_the_wall_simplification_keeps_the_same_vertices_as_the_plain_loop():
                 assert np.array_equal(simplify_closed(edge, 0.02), _plain_simplify_closed(edge, 0.02)), spec
 
 
+def test_the_compiled_crossing_search_finds_the_numpy_sweeps_pairs():
+    from drivesim.polyline import _crossing_pairs_sweep, crossing_pairs
+
+    rng = np.random.default_rng(3)
+    cases = []
+    for _ in range(300):  # random segments, some on a coarse grid (collinear, touching, shared ends)
+        m = int(rng.integers(2, 60))
+        grid = rng.random() < 0.5
+        pts = rng.integers(0, 6, (m, 4)).astype(float) if grid else rng.uniform(-50, 50, (m, 4))
+        cases.append((pts[:, :2], pts[:, 2:], int(rng.integers(0, 3)), None, None))
+    for spec in list_tracks() + [f"random:{s}" for s in range(20)]:  # track edges, near and crossing
+        track = load_track(spec)
+        for offset in (track.half_width + 0.25, 3 * track.width):
+            left, right = track.edges(offset)
+            n = len(left)
+            cases.append((np.concatenate([left, right]), np.concatenate([np.roll(left, -1, axis=0), np.roll(right, -1, axis=0)]),
+                          2, n, np.repeat([0, 1], n)))
+    crossing = 0
+    for p0, p1, adjacent, closed_n, ring in cases:
+        want = _crossing_pairs_sweep(p0, p1, adjacent, closed_n, ring, first_only=False)
+        assert crossing_pairs(p0, p1, adjacent, closed_n, ring, first_only=False) == want
+        assert crossing_pairs(p0, p1, adjacent, closed_n, ring) == want[:1]
+        crossing += bool(want)
+    assert 100 < crossing < len(cases)  # both outcomes are exercised
+
+
 def _plain_simplify_closed(pts: np.ndarray, tol: float, max_run: int = 24) -> np.ndarray:
     """The wall simplification as a plain Python loop (the compiled one must keep the same vertices)."""
     import math
