@@ -9,7 +9,7 @@ Measures, in the same run and on one core (numba, OpenMP and torch threads = 1):
 2. the anchor: ``gymnasium.vector.SyncVectorEnv`` over N ``gymnasium.make("drivesim/Track-v0")``
    copies (same-step autoreset, as the trainer uses it), the same actions; and the ratio;
 3. the same two on ``drivesim/RandomTrack-v0``, where every reset generates a new track
-   (about 20 ms: resets weigh more there), and the batched env at N = 1 against a lone env;
+   (resets weigh more there; their cost alone: bench/bench_resets.py), and the batched env at N = 1 against a lone env;
 4. in every round, a lone ``gymnasium.make`` env too: a gauge of how fast the shared core was
    then (the batched env's rate over the lone env's, in the same round).
 

@@ -57,6 +57,8 @@ from agents.algorithms.batched import BatchedAgent  # noqa: E402
 from agents.config import make_config, resolve_config  # noqa: E402
 from agents.rollout import VectorEnvCollector  # noqa: E402
 from drivesim.car import Car  # noqa: E402
+from drivesim._batch import BatchCore  # noqa: E402
+from drivesim.batched import DriveVectorEnv  # noqa: E402
 from drivesim.env import DriveEnv  # noqa: E402
 from drivesim.progress import Progress  # noqa: E402
 from drivesim.sensors import RaySensor  # noqa: E402
@@ -76,6 +78,10 @@ TIMED = [
     ("collect", agents.rollout.VectorEnvCollector, "collect"),
     ("policy call", Agent, "act"),
     ("vector env step", gym.vector.SyncVectorEnv, "step"),
+    ("batched env step", DriveVectorEnv, "step"),  # the presets' vector env (drivesim.batched)
+    ("batched kernels", BatchCore, "step"),
+    ("batched infos", BatchCore, "infos"),
+    ("batched attach", BatchCore, "attach"),
     ("sim step", DriveEnv, "step"),
     ("sim reset", DriveEnv, "reset"),
     ("sim physics", Car, "substep"),
@@ -134,7 +140,11 @@ LABELS = {
     "sim progress": "simulator: progress (Progress.project)",
     "sim step": "simulator: rest of DriveEnv.step (obs, reward, info)",
     "sim reset": "simulator: reset (new track, world build)",
+    "batched kernels": "simulator: the batched env's compiled step (BatchCore.step: physics, rays, progress of every car)",
+    "batched attach": "simulator: the batched env taking a reset sub-env in (BatchCore.attach: packed geometry)",
+    "batched infos": "vector env: the batched env's infos (BatchCore.infos)",
     "vector env step": "vector env + wrappers (SyncVectorEnv.step minus drivesim)",
+    "batched env step": "vector env: rest of the batched env's step (actions, autoresets, copies)",
     "collect": "collector bookkeeping (buffers, final_obs, episodes)",
     "policy call": "policy call (normalise, torch forward, sample, numpy<->torch)",
     "update: batch prep": "update: batch prep (critic values, GAE, tensors)",
@@ -166,8 +176,12 @@ def exclusive_from_cumulative(t: dict[str, float]) -> dict[str, float]:
     rays and progress of a reset stay inside 'sim reset' and are subtracted from the step)."""
     return {"sim physics": t["sim physics"], "sim rays": t["sim rays"], "sim progress": t["sim progress"],
             "sim step": t["sim step"] - t["sim physics"] - t["sim rays"] - t["sim progress"], "sim reset": t["sim reset"],
-            "vector env step": t["vector env step"] - t["sim step"] - t["sim reset"],
-            "collect": t["collect"] - t["policy call"] - t["vector env step"], "policy call": t["policy call"],
+            "batched kernels": t["batched kernels"], "batched attach": t["batched attach"], "batched infos": t["batched infos"],
+            # one of the two vector envs runs: what it spends outside drivesim's own pieces
+            "vector env step": t["vector env step"] - (t["sim step"] + t["sim reset"] if not t["batched env step"] else 0.0),
+            "batched env step": t["batched env step"] - (t["sim step"] + t["sim reset"] + t["batched kernels"] + t["batched attach"]
+                                                         + t["batched infos"] if t["batched env step"] else 0.0),
+            "collect": t["collect"] - t["policy call"] - t["vector env step"] - t["batched env step"], "policy call": t["policy call"],
             "update: batch prep": t["update: batch prep"], "update: minibatch steps": t["update: minibatch steps"],
             "update": t["update"] - t["update: batch prep"] - t["update: minibatch steps"]}
 
@@ -207,6 +221,8 @@ def profile_pass(steps: int, seed: int, top: int) -> None:
     st = pstats.Stats(prof)
     t = {"collect": _cum(st, "agents/rollout.py", "collect"), "policy call": _cum(st, "agents/algorithms/base.py", "act"),
          "vector env step": _cum(st, "gymnasium/vector/sync_vector_env.py", "step"),
+         "batched env step": _cum(st, "drivesim/batched.py", "step"), "batched kernels": _cum(st, "drivesim/_batch.py", "step"),
+         "batched infos": _cum(st, "drivesim/_batch.py", "infos"), "batched attach": _cum(st, "drivesim/_batch.py", "attach"),
          "sim step": _cum(st, "drivesim/env.py", "step"), "sim reset": _cum(st, "drivesim/env.py", "reset"),
          "sim physics": _cum(st, "drivesim/car.py", "substep"), "sim rays": _cum(st, "drivesim/sensors.py", "cast_fractions"),
          "sim progress": _cum(st, "drivesim/progress.py", "project"), "update": _cum(st, "agents/algorithms/batched.py", "learn"),
@@ -270,7 +286,9 @@ def policy_call(num_envs: int, calls: int, seed: int) -> float:
     """Microseconds per env step of Agent.act on random observations, `num_envs` at a time."""
     space = gym.make(ENV).observation_space
     act_space = gym.make(ENV).action_space
-    agent = make_agent(ALGO, preset_config(num_envs=num_envs), space, act_space)
+    n_steps = preset_config().n_steps  # (a minibatch fits the smaller rollout: the call does not depend on it)
+    agent = make_agent(ALGO, preset_config(num_envs=num_envs, batch_size=min(preset_config().batch_size, num_envs * n_steps)),
+                       space, act_space)
     obs = np.random.default_rng(seed).uniform(0, 1, (num_envs, *space.shape)).astype(np.float32)
     start = np.zeros(num_envs, bool)
     t = time.process_time()
@@ -358,8 +376,8 @@ def main(argv=None) -> int:
     for k, (_, cpu_sps) in anchors.items():
         print(f"  training / {k}, per CPU-second: {train_sps / cpu_sps:.2f}x")
 
-    for n in (8, 64):
-        print(f"policy call (Agent.act) at {n} envs: {policy_call(n, 2000 if n == 8 else 300, args.seed):.1f} us per env step ({load()})")
+    for n in (8, 16, 64):
+        print(f"policy call (Agent.act) at {n} envs: {policy_call(n, 2000 if n <= 16 else 300, args.seed):.1f} us per env step ({load()})")
     update_costs([int(b) for b in args.batch_sizes.split(",")], args.seed)
     if args.profile_steps > 0:
         profile_pass(args.profile_steps, args.seed, args.top)
