@@ -108,7 +108,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--resets", type=int, default=100, help="calls of each kind per round")
     ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--train-steps", type=int, default=0, help="also time the preset's training over this many steps (0: no)")
+    ap.add_argument("--train-steps", type=int, default=0,
+                    help="also time the preset's training over this many steps (0: no)")
     ap.add_argument("--baseline", type=Path, help="a drivesim checkout to measure in the same run (e.g. main)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--round", type=int, default=0, help=argparse.SUPPRESS)
@@ -142,8 +143,8 @@ def main() -> None:
         best = {name: max(g[TRAIN] for g in rounds) for name, rounds in got.items()}
         med = {name: statistics.median(g[TRAIN] for g in rounds) for name, rounds in got.items()}
         cells = " | ".join(f"{best[n]:,.0f} ({med[n]:,.0f})" for n in trees)
-        ratio = (f" this tree / baseline {best['this tree'] / best['baseline']:.2f}x ({med['this tree'] / med['baseline']:.2f}x) |"
-                 if args.baseline else "")
+        ratio = (f" this tree / baseline {best['this tree'] / best['baseline']:.2f}x "
+                 f"({med['this tree'] / med['baseline']:.2f}x) |" if args.baseline else "")
         print(f"| {TRAIN}, first {args.train_steps:,} steps of the hybrid preset (best, median) | {cells} |{ratio}")
     print(f"\nload average at end: {os.getloadavg()}")
 

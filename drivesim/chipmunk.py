@@ -3,7 +3,8 @@
 drivesim calls Chipmunk directly where pymunk's property wrappers cost most: the car's
 physics sub-step (:mod:`drivesim.car`), the ray casts and the clearance query
 (:mod:`drivesim.sensors`), and building thousands of static wall shapes
-(:mod:`drivesim.world`: the walls are bare Chipmunk shapes, in the physics space too). About 3x cheaper there; the results are the same numbers.
+(:mod:`drivesim.world`: the walls are bare Chipmunk shapes, in the physics space too). About 3x
+cheaper there; the results are the same numbers.
 
 The binding is private, so it is probed once, here, for every function drivesim calls. If it
 is missing or lacks one of them, ``AVAILABLE`` is False and every caller takes pymunk's

@@ -571,7 +571,8 @@ def generate_track(seed: int) -> Track:
         # beyond its rounding), so that from_points decides every other draw, as it always did
         # (a closing point equal to the first, which from_points drops, is left to from_points)
         limit = 1.0 / max(width / 2, max(12.0, width))
-        if (pts[0] != pts[-1]).any() and curves_tighter_than(np.ascontiguousarray(pts), SAMPLE_SPACING, limit * (1.0 + 1e-9)):
+        closing = (pts[0] == pts[-1]).all()
+        if not closing and curves_tighter_than(np.ascontiguousarray(pts), SAMPLE_SPACING, limit * (1.0 + 1e-9)):
             last = None
             continue
         try:

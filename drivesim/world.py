@@ -208,7 +208,7 @@ class World:
             for a, b in zip(edge.tolist(), nxt.tolist()):
                 segments.append((tuple(a), tuple(b)))
         polys = [[tuple(p) for p in ob.corners().tolist()] for ob in self.obstacles]
-        if _RAW:  # the walls as bare Chipmunk shapes (see _add_bare_walls), added before the obstacles as before
+        if _RAW:  # the walls as bare Chipmunk shapes (see _add_bare_walls), added before the obstacles as ever
             self.wall_stand_in = _add_bare_walls(space, segments)
             shapes = [pymunk.Poly(static, corners) for corners in polys]
             _configure_static(shapes, 0)
@@ -219,7 +219,7 @@ class World:
         space.add(*shapes)
         # rays are cast in a query-only copy of the static world, indexed by a spatial hash
         # (see drivesim.sensors); the physics space keeps its bounding-box tree (cheap steps)
-        self.ray_space = QuerySpace(segments, WALL_RADIUS, polys, 4.0, max(1000, 4 * len(shapes)))
+        self.ray_space = QuerySpace(segments, WALL_RADIUS, polys, 4.0, max(1000, 4 * (len(segments) + len(polys))))
         self.segments, self.polys = segments, polys  # the shapes' data (drivesim._batch packs them)
         self.obstacle_shapes = shapes[len(shapes) - len(polys):]
         self.contacts = Contacts()
@@ -245,8 +245,9 @@ def _add_bare_walls(space: pymunk.Space, segments: list) -> pymunk.Segment:
     _configure_static([stand_in], 1)
     cs, cbody, handle = space._space, body._body, stand_in._h
     wall_filter = _lib.cpShapeGetFilter(stand_in._shape)
-    new, friction, elasticity, kind = _lib.cpSegmentShapeNew, _lib.cpShapeSetFriction, _lib.cpShapeSetElasticity, _lib.cpShapeSetCollisionType
-    set_filter, set_data, add = _lib.cpShapeSetFilter, _lib.cpShapeSetUserData, _lib.cpSpaceAddShape
+    new, add = _lib.cpSegmentShapeNew, _lib.cpSpaceAddShape
+    friction, elasticity, kind = _lib.cpShapeSetFriction, _lib.cpShapeSetElasticity, _lib.cpShapeSetCollisionType
+    set_filter, set_data = _lib.cpShapeSetFilter, _lib.cpShapeSetUserData
     walls = []
     for a, b in segments:
         sh = new(cbody, a, b, WALL_RADIUS)

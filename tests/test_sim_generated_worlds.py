@@ -37,8 +37,8 @@ from drivesim.world import World  # noqa: E402
 RECORD = Path(__file__).parent / "data" / "generated_worlds.json"
 #: generated tracks whose worlds are recorded: the first seeds, the 20 held-out tracks of the
 #: driving benchmark (seeds from 1,000,000) and seeds spread over the training range
-WORLD_SEEDS = list(range(60)) + list(range(1_000_000, 1_000_020)) + [int(s) for s in
-                                                                       np.random.default_rng(12).integers(0, 1_000_000, 40)]
+WORLD_SEEDS = (list(range(60)) + list(range(1_000_000, 1_000_020))
+               + [int(s) for s in np.random.default_rng(12).integers(0, 1_000_000, 40)])
 TRAJECTORY_STEPS = 1500
 
 
@@ -157,8 +157,8 @@ def test_the_compiled_crossing_search_finds_the_numpy_sweeps_pairs():
         for offset in (track.half_width + 0.25, 3 * track.width):
             left, right = track.edges(offset)
             n = len(left)
-            cases.append((np.concatenate([left, right]), np.concatenate([np.roll(left, -1, axis=0), np.roll(right, -1, axis=0)]),
-                          2, n, np.repeat([0, 1], n)))
+            ends = np.concatenate([np.roll(left, -1, axis=0), np.roll(right, -1, axis=0)])
+            cases.append((np.concatenate([left, right]), ends, 2, n, np.repeat([0, 1], n)))
     crossing = 0
     for p0, p1, adjacent, closed_n, ring in cases:
         want = _crossing_pairs_sweep(p0, p1, adjacent, closed_n, ring, first_only=False)
