@@ -175,12 +175,13 @@ def exclusive_from_cumulative(t: dict[str, float]) -> dict[str, float]:
     """cProfile's cumulative times made exclusive, as `timers` does (approximately: the
     rays and progress of a reset stay inside 'sim reset' and are subtracted from the step)."""
     return {"sim physics": t["sim physics"], "sim rays": t["sim rays"], "sim progress": t["sim progress"],
-            "sim step": t["sim step"] - t["sim physics"] - t["sim rays"] - t["sim progress"], "sim reset": t["sim reset"],
+            "sim step": t["sim step"] - t["sim physics"] - t["sim rays"] - t["sim progress"],
+            "sim reset": t["batched resets"] if t["batched env step"] else t["sim reset"],
             "batched kernels": t["batched kernels"], "batched attach": t["batched attach"], "batched infos": t["batched infos"],
             # one of the two vector envs runs: what it spends outside drivesim's own pieces
             "vector env step": t["vector env step"] - (t["sim step"] + t["sim reset"] if not t["batched env step"] else 0.0),
-            "batched env step": t["batched env step"] - (t["sim step"] + t["sim reset"] + t["batched kernels"] + t["batched attach"]
-                                                         + t["batched infos"] if t["batched env step"] else 0.0),
+            "batched env step": t["batched env step"] - (t["sim step"] + t["batched resets"] + t["batched kernels"]
+                                                         + t["batched attach"] + t["batched infos"] if t["batched env step"] else 0.0),
             "collect": t["collect"] - t["policy call"] - t["vector env step"] - t["batched env step"], "policy call": t["policy call"],
             "update: batch prep": t["update: batch prep"], "update: minibatch steps": t["update: minibatch steps"],
             "update": t["update"] - t["update: batch prep"] - t["update: minibatch steps"]}
@@ -213,6 +214,13 @@ def _cum(stats: pstats.Stats, file_end: str, name: str) -> float:
     return sum(v[3] for (f, _, n), v in stats.stats.items() if n == name and f.replace(os.sep, "/").endswith(file_end))
 
 
+def _cum_from(stats: pstats.Stats, file_end: str, name: str, caller_end: str, caller: str) -> float:
+    """Cumulative time of `name` in calls from `caller` only (e.g. the resets inside a vector
+    env's step, not the collector's first reset before the loop)."""
+    return sum(ct for (f, _, n), v in stats.stats.items() if n == name and f.replace(os.sep, "/").endswith(file_end)
+               for (cf, _, cn), (_, _, _, ct) in v[4].items() if cn == caller and cf.replace(os.sep, "/").endswith(caller_end))
+
+
 def profile_pass(steps: int, seed: int, top: int) -> None:
     prof = cProfile.Profile()
     prof.enable()
@@ -222,7 +230,10 @@ def profile_pass(steps: int, seed: int, top: int) -> None:
     t = {"collect": _cum(st, "agents/rollout.py", "collect"), "policy call": _cum(st, "agents/algorithms/base.py", "act"),
          "vector env step": _cum(st, "gymnasium/vector/sync_vector_env.py", "step"),
          "batched env step": _cum(st, "drivesim/batched.py", "step"), "batched kernels": _cum(st, "drivesim/_batch.py", "step"),
-         "batched infos": _cum(st, "drivesim/_batch.py", "infos"), "batched attach": _cum(st, "drivesim/_batch.py", "attach"),
+         "batched infos": _cum(st, "drivesim/_batch.py", "infos"),
+         # the batched env's autoresets (its first reset, before the loop, is not the loop's)
+         "batched attach": _cum_from(st, "drivesim/_batch.py", "attach", "drivesim/batched.py", "step"),
+         "batched resets": _cum_from(st, "drivesim/env.py", "reset", "drivesim/batched.py", "step"),
          "sim step": _cum(st, "drivesim/env.py", "step"), "sim reset": _cum(st, "drivesim/env.py", "reset"),
          "sim physics": _cum(st, "drivesim/car.py", "substep"), "sim rays": _cum(st, "drivesim/sensors.py", "cast_fractions"),
          "sim progress": _cum(st, "drivesim/progress.py", "project"), "update": _cum(st, "agents/algorithms/batched.py", "learn"),
