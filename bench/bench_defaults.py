@@ -186,12 +186,15 @@ def main() -> int:
     # seed by seed (a run cut short has the same seeds of every env, both agents), the presets last
     jobs = [(a, e, s, budgets[e], args.eval_episodes) for s in range(args.seeds) for e in envs for a in AGENTS]
     preset_jobs = [(e, s) for e in PRESET_RECORD for s in range(args.preset_seeds)]
-    results, presets = [], []
+    results, presets, other_runs, other_budgets = [], [], [], {}
     if args.resume:
         if not (args.json and args.json.exists()):
             p.error("--resume needs an existing --json file")
         done = json.loads(args.json.read_text())
-        results = [r for r in done["results"] if (r["agent"], r["env"], r["seed"], r["steps"]) in {j[:4] for j in jobs}]
+        other_budgets = {e: b for e, b in done.get("budgets", {}).items() if e not in budgets}
+        wanted = {j[:4] for j in jobs}
+        results = [r for r in done["results"] if (r["agent"], r["env"], r["seed"], r["steps"]) in wanted]
+        other_runs = [r for r in done["results"] if (r["agent"], r["env"], r["seed"], r["steps"]) not in wanted]  # other envs' runs stay in the file
         presets = [r for r in done["presets"] if (r["env"], r["seed"]) in set(preset_jobs)]
         kept = {(r["agent"], r["env"], r["seed"], r["steps"]) for r in results}
         jobs = [j for j in jobs if j[:4] not in kept]
@@ -201,7 +204,7 @@ def main() -> int:
     def save():
         if args.json:  # after every run, so that an interrupted benchmark keeps what it measured
             args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps({"results": results, "presets": presets, "budgets": budgets,
+            args.json.write_text(json.dumps({"results": results + other_runs, "presets": presets, "budgets": budgets | other_budgets,
                                              "args": vars(args) | {"json": str(args.json)}}, indent=1))
 
     t0 = time.perf_counter()
