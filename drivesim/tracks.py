@@ -327,13 +327,18 @@ def _nearest_control(raw: np.ndarray, p: np.ndarray) -> int:
     return int(np.argmin(np.hypot(*(raw - p).T)))
 
 
+def _radius_needed(width: float, min_radius: float | None) -> float:
+    """The smallest radius of curvature a centreline of ``width`` may have (see _check_curvature)."""
+    return max(width / 2, MIN_RADIUS if min_radius is None else min_radius)
+
+
 def _check_curvature(src: str, pts: np.ndarray, raw: np.ndarray, width: float, min_radius: float | None) -> None:
     k = np.abs(vertex_curvature(pts))
     # smooth over 3 samples so that a single kink is judged by its neighbourhood
     k3 = (np.roll(k, 1) + k + np.roll(k, -1)) / 3
     i = int(np.argmax(k3))
     radius = 1.0 / max(k3[i], 1e-12)
-    need = max(width / 2, MIN_RADIUS if min_radius is None else min_radius)
+    need = _radius_needed(width, min_radius)
     if radius < need:
         j = _nearest_control(raw, pts[i])
         what = "half the width" if need == width / 2 else "the minimum radius"
@@ -550,9 +555,12 @@ def generate_track(seed: int) -> Track:
     seed = int(seed)
     rng = np.random.default_rng(seed)
 
+    def min_radius(width: float) -> float:
+        return max(12.0, width)
+
     def build(pts: np.ndarray, width: float) -> Track:
         return Track.from_points(f"random:{seed}", width, pts, description=f"generated from seed {seed}",
-                                 source=f"random:{seed}", min_radius=max(12.0, width))
+                                 source=f"random:{seed}", min_radius=min_radius(width))
 
     last: Exception | None = None
     for _ in range(200):
@@ -570,7 +578,7 @@ def generate_track(seed: int) -> Track:
         # estimate of _check_curvature's measure is clearly past the limit (1e-9 relative: far
         # beyond its rounding), so that from_points decides every other draw, as it always did
         # (a closing point equal to the first, which from_points drops, is left to from_points)
-        limit = 1.0 / max(width / 2, max(12.0, width))
+        limit = 1.0 / _radius_needed(width, min_radius(width))
         closing = (pts[0] == pts[-1]).all()
         if not closing and curves_tighter_than(np.ascontiguousarray(pts), SAMPLE_SPACING, limit * (1.0 + 1e-9)):
             last = None

@@ -39,6 +39,8 @@ CONTACT_KINDS = ("wall", "obstacle", "car", "off_track")
 
 #: wall segments are this thick (their inner surface lies exactly on the track edge), metres
 WALL_RADIUS = 0.5
+#: the walls' and obstacles' material (every static shape's friction and elasticity)
+STATIC_FRICTION, STATIC_ELASTICITY = 0.5, 0.2
 
 
 class TrackSettingError(EnvConfigError, TrackError):
@@ -176,10 +178,7 @@ class QuerySpace:
 
     def __del__(self):
         try:
-            for sh in self._raw:
-                if _lib.cpShapeGetSpace(sh) != _ffi.NULL:
-                    _lib.cpSpaceRemoveShape(_lib.cpShapeGetSpace(sh), sh)
-                _lib.cpShapeFree(sh)
+            _free_bare_shapes(self._raw)
             self._raw = []
         except Exception:  # pragma: no cover (interpreter shutdown)
             pass
@@ -251,20 +250,21 @@ def _add_bare_walls(space: pymunk.Space, segments: list) -> pymunk.Segment:
     walls = []
     for a, b in segments:
         sh = new(cbody, a, b, WALL_RADIUS)
-        friction(sh, 0.5)
-        elasticity(sh, 0.2)
+        friction(sh, STATIC_FRICTION)
+        elasticity(sh, STATIC_ELASTICITY)
         kind(sh, COLL_STATIC)
         set_filter(sh, wall_filter)
         set_data(sh, handle)
         add(cs, sh)
         walls.append(sh)
-    weakref.finalize(space, _free_bare_shapes, walls, stand_in)  # before pymunk frees the space itself
+    # before pymunk frees the space itself; the stand-in, which their user data points to, lives until then
+    weakref.finalize(space, _free_bare_shapes, walls, stand_in)
     return stand_in
 
 
-def _free_bare_shapes(shapes: list, stand_in: pymunk.Shape) -> None:
-    """Remove ``shapes`` (bare Chipmunk shapes) from their space and free them; ``stand_in``, the
-    pymunk shape their user data points to, is kept alive until then."""
+def _free_bare_shapes(shapes: list, *keep_alive: Any) -> None:
+    """Remove ``shapes`` (bare Chipmunk shapes) from their space, if any, and free them
+    (``keep_alive``: objects to hold until then)."""
     remove, space_of, free = _lib.cpSpaceRemoveShape, _lib.cpShapeGetSpace, _lib.cpShapeFree
     for sh in shapes:
         sp = space_of(sh)
@@ -274,22 +274,22 @@ def _free_bare_shapes(shapes: list, stand_in: pymunk.Shape) -> None:
 
 
 def _configure_static(shapes: list, n_walls: int) -> None:
-    """Friction 0.5, elasticity 0.2, the static collision type, and the wall filter for the first
+    """STATIC_FRICTION, STATIC_ELASTICITY, the static collision type, and the wall filter for the first
     ``n_walls`` shapes (the obstacle filter for the rest)."""
     if _RAW:  # the same settings as the properties below, without their Python overhead
         cw = _ffi.new("cpShapeFilter *", (0, CAT_WALL, 0xFFFFFFFF))[0]
         co = _ffi.new("cpShapeFilter *", (0, CAT_OBSTACLE, 0xFFFFFFFF))[0]
         for k, sh in enumerate(shapes):
             cs = sh._shape
-            _lib.cpShapeSetFriction(cs, 0.5)
-            _lib.cpShapeSetElasticity(cs, 0.2)
+            _lib.cpShapeSetFriction(cs, STATIC_FRICTION)
+            _lib.cpShapeSetElasticity(cs, STATIC_ELASTICITY)
             _lib.cpShapeSetCollisionType(cs, COLL_STATIC)
             _lib.cpShapeSetFilter(cs, cw if k < n_walls else co)
     else:  # pragma: no cover
         wall_filter = pymunk.ShapeFilter(categories=CAT_WALL)
         ob_filter = pymunk.ShapeFilter(categories=CAT_OBSTACLE)
         for k, sh in enumerate(shapes):
-            sh.friction = 0.5
-            sh.elasticity = 0.2
+            sh.friction = STATIC_FRICTION
+            sh.elasticity = STATIC_ELASTICITY
             sh.collision_type = COLL_STATIC
             sh.filter = wall_filter if k < n_walls else ob_filter

@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import drivesim  # noqa: E402,F401  (registers the envs)
 from drivesim._batch import FAST_PATH_AVAILABLE, pack_geometry  # noqa: E402
-from drivesim.polyline import simplify_closed  # noqa: E402
+from drivesim.polyline import _simplify_closed_loop, simplify_closed  # noqa: E402
 from drivesim.tracks import Track, TrackError, generate_track, list_tracks, load_track  # noqa: E402
 from drivesim.world import World  # noqa: E402
 
@@ -139,7 +139,7 @@ def test_the_wall_simplification_keeps_the_same_vertices_as_the_plain_loop():
         track = load_track(spec)
         for offset in (track.half_width + 0.5, track.half_width, 0.0):
             for edge in track.edges(offset):
-                assert np.array_equal(simplify_closed(edge, 0.02), _plain_simplify_closed(edge, 0.02)), spec
+                assert np.array_equal(simplify_closed(edge, 0.02), _simplify_closed_loop(edge, 0.02)), spec
 
 
 def test_the_compiled_crossing_search_finds_the_numpy_sweeps_pairs():
@@ -166,33 +166,6 @@ def test_the_compiled_crossing_search_finds_the_numpy_sweeps_pairs():
         assert crossing_pairs(p0, p1, adjacent, closed_n, ring) == want[:1]
         crossing += bool(want)
     assert 100 < crossing < len(cases)  # both outcomes are exercised
-
-
-def _plain_simplify_closed(pts: np.ndarray, tol: float, max_run: int = 24) -> np.ndarray:
-    """The wall simplification as a plain Python loop (the compiled one must keep the same vertices)."""
-    import math
-
-    p = pts.tolist()
-    n = len(p)
-    keep = [0]
-    i = 0
-    while True:
-        ax, ay = p[i]
-        best = i + 1
-        for j in range(i + 2, min(i + max_run, n) + 1):
-            bx, by = p[j % n]
-            dx, dy = bx - ax, by - ay
-            length = math.hypot(dx, dy)
-            if length < 1e-9:
-                break
-            if any(abs((qx - ax) * dy - (qy - ay) * dx) > tol * length for qx, qy in p[i + 1:j]):
-                break
-            best = j
-        if best >= n:
-            break
-        keep.append(best)
-        i = best
-    return pts[keep]
 
 
 @pytest.fixture(scope="module")
