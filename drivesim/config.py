@@ -284,6 +284,9 @@ class EnvConfig:
     observe_grip: bool = setting(False, Flag(), "add to the observation the road-friction estimate a car's "
                                                 "stability control reports: the tyre grip multiplier in use / 2 "
                                                 "(0.5 = dry asphalt, 0.15 = packed snow), clipped to [0, 1]")
+    observe_route: bool = setting(False, Flag(), "add to the observation the road ahead as a navigation map gives it "
+                                                 "(see `drivesim.route`): the lateral offset from the centreline / half "
+                                                 "the width, and the sharpest curvature in 13 bands from 0 to 200 m ahead")
     friction: Any = setting(1.0, Custom(_check_friction, "number, 0 (excluded) to 5, or `(low, high)` within it"),
                             "tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or `(low, high)`: "
                             "a value drawn uniformly from `self.np_random` at every reset (domain "
@@ -364,7 +367,7 @@ class EnvConfig:
 
 #: the settings of the car's sensors, which shape the observation and change nothing in the world:
 #: a policy trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
-OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "num_rays", "fov", "ray_range")
+OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "num_rays", "fov", "ray_range")
 
 
 def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:

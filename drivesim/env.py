@@ -38,6 +38,7 @@ from .car import Car, CarParams
 from .config import EnvConfig, UnknownSettingError, markdown_table
 from .progress import Progress
 from .randomize import track_key
+from .route import ROUTE_DIMS, RoutePreview
 from .sensors import HIT_CAR, RaySensor
 from .tracks import Track, generate_track
 from .traffic import parse_traffic
@@ -86,7 +87,10 @@ class DriveEnv(gym.Env):
     ``observe_motion`` then appends 4: yaw rate / 3 rad/s, sideways velocity / 10 m/s (+ = to
     the left), and the last commanded steering and throttle, each clipped to [-1, 1];
     ``observe_grip`` then appends 1: the tyre grip multiplier in use (``info["friction"]``) / 2,
-    clipped to [0, 1], the road-friction estimate of a car's stability control.
+    clipped to [0, 1], the road-friction estimate of a car's stability control;
+    ``observe_route`` then appends ``ROUTE_DIMS`` (14): the lateral offset from the centreline /
+    half the width, and the sharpest curvature of the road in each of 13 bands up to 200 m ahead
+    (:mod:`drivesim.route`, a navigation map's view of the bends beyond the rays), in [-1, 1].
 
     ## Reward
 
@@ -193,6 +197,7 @@ class DriveEnv(gym.Env):
         self.sensor = RaySensor(self.ray_space.space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1,
                                 nearest_space=self.space)
         self.progress = Progress(self.track)
+        self.route = RoutePreview(self.track) if cfg.observe_route else None
         cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)
         self._make_fleet(cars)
         self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees
@@ -416,6 +421,8 @@ class DriveEnv(gym.Env):
             obs = np.concatenate([obs, self._motion(ang)])
         if cfg.observe_grip:
             obs = np.concatenate([obs, np.array([min(self.car.friction / GRIP_SCALE, 1.0)], np.float32)])
+        if self.route is not None:
+            obs = np.concatenate([obs, self.route.readings(self.progress.segment, self.progress.s, x, y)])
         if clearance is None:
             clearance = self._clearance(x, y, ang)
         return obs, clearance
@@ -550,7 +557,8 @@ def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
     n = cfg.num_rays
     low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else [])
                          + ([-np.ones(MOTION_DIMS)] if cfg.observe_motion else [])
-                         + ([np.zeros(1)] if cfg.observe_grip else []))
+                         + ([np.zeros(1)] if cfg.observe_grip else [])
+                         + ([-np.ones(ROUTE_DIMS)] if cfg.observe_route else []))
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)

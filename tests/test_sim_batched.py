@@ -70,6 +70,7 @@ def test_make_vec_returns_the_batched_env_with_same_step_autoreset():
     ("drivesim/RandomTrack-v0", {"randomize": {"base": "full", "track_scale": [1, 2]}, "observe_motion": True,
                                  "max_steps": 100}, 250),
     ("drivesim/RandomTrack-v0", {"randomize": "full", "observe_grip": True, "max_steps": 100}, 250),
+    ("drivesim/RandomTrack-v0", {"randomize": "full", "observe_route": True, "max_steps": 100}, 250),
 ])
 def test_sub_envs_reproduce_lone_envs_bitwise_across_autoresets(env_id, kw, steps):
     ended = _assert_same_run(env_id, 3, steps, seed=11, **kw)
