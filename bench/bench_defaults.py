@@ -158,6 +158,9 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--envs", default=",".join(ZOO_BUDGETS), help="comma-separated env ids (default: all of the zoo table above)")
     p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--agents", default=",".join(AGENTS),
+                   help="comma-separated agents to run (default: both); with --resume, the other agent's runs stay in --json, "
+                        "so two processes can each run one agent on its own core and their files be merged")
     p.add_argument("--budget", action="append", default=[], metavar="ENV=STEPS", help="replace an env's zoo budget (say so when quoting)")
     p.add_argument("--quick", action="store_true", help="a smoke run: 1 seed, a tenth of every budget, 5 eval episodes, 1 preset seed")
     p.add_argument("--eval-episodes", type=int, default=20)
@@ -184,7 +187,10 @@ def main() -> int:
         args.seeds, args.eval_episodes, args.preset_seeds = 1, 5, min(args.preset_seeds, 1)
         budgets = {e: max(2048, b // 10) for e, b in budgets.items()}
     # seed by seed (a run cut short has the same seeds of every env, both agents), the presets last
-    jobs = [(a, e, s, budgets[e], args.eval_episodes) for s in range(args.seeds) for e in envs for a in AGENTS]
+    agents_run = [a for a in args.agents.split(",") if a]
+    if unknown := set(agents_run) - set(AGENTS):
+        p.error(f"--agents: unknown {sorted(unknown)}; choose from {', '.join(AGENTS)}")
+    jobs = [(a, e, s, budgets[e], args.eval_episodes) for s in range(args.seeds) for e in envs for a in agents_run]
     preset_jobs = [(e, s) for e in PRESET_RECORD for s in range(args.preset_seeds)]
     results, presets, other_runs, other_budgets = [], [], [], {}
     if args.resume:
@@ -220,7 +226,7 @@ def main() -> int:
             print(f"preset hybrid-{r['env']} seed {r['seed']}: {r['value']}", flush=True)
     presets.sort(key=lambda r: (r["env"], r["seed"]))
     print(f"\n({time.perf_counter() - t0:.0f} s wall, {args.jobs} jobs)\n")
-    print(table(results, envs, budgets))
+    print(table(results + other_runs, envs, budgets))
     if presets:
         print()
         print(preset_table(presets))
