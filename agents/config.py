@@ -114,7 +114,7 @@ class BatchedConfig(CommonConfig):
 
     num_envs: int = _f(8, "Number of parallel environments (a Gymnasium vector env).")
     normalize_reward: bool = _f(True, "Scale rewards by the running std of the discounted return (as SB3's VecNormalize). On by default for the rollout algorithms: without it the critic of an env whose returns are in the hundreds (Pendulum, MountainCar, Acrobot) never fits at the default lr (explained variance 0.00 vs 0.74-0.95 with it; bench/RESULTS.md, 'Defaults').")
-    n_steps: int = _f(128, "Steps per env per rollout (rollout size = n_steps * num_envs).")
+    n_steps: int = _f(256, "Steps per env per rollout (rollout size = n_steps * num_envs). 256 x 8 envs = 2,048, SB3's rollout size: against 128, it made LunarLander-v3 and LunarLanderContinuous-v3 at 1M steps and CartPole-v1's training return better and left Pendulum-v1 and MountainCarContinuous-v0 level (bench/RESULTS.md, 'the zoo's budgets').")
     n_epochs: int = _f(10, "Passes over each rollout.")
     batch_size: int = _f(256, "Minibatch size (samples per gradient step).")
     lr: float = _f(3e-4, "Adam learning rate (actor and critic).")
@@ -154,6 +154,7 @@ class HybridConfig(BatchedConfig):
     critic: str = _f("v", "'q' = action-value critic learned by SARSA TD(0) as in the paper; 'v' = state-value critic with GAE.", ("q", "v"))
     multiplier: str = _f("normalized", "What multiplies log clip(rho): 'q' = the action value (q_w(s,a), or the GAE return with critic 'v') as in eq. 21; 'q-v' = that minus V(s); 'normalized' = (q - V) normalised per minibatch.", ("q", "q-v", "normalized"))
     skip_uninformative: bool = _f(True, "The collapse guard: a rollout in which every reward is the same and no episode terminated (only time limits: MountainCar-v0 or Acrobot-v1 before the goal is first reached, CartPole-v1 once every episode lasts) trains the critic only, not the actor. Its returns are all equal, so its advantages are only the critic's noise, which the normalised multiplier blows up to full-size steps, and eq. 21 has no term pulling the policy back (PPO's min has): measured, the policy's entropy random-walks down (1.10 -> 0.76 in 100k steps of a constant-reward env; PPO's stays at 0.95-1.0).")
+    explore_before_signal: bool = _f(True, "With skip_uninformative: the guard engages only from the run's first rollout with a signal on. Before it the policy has learnt nothing for the noise steps to destroy, and their drift is the only exploration a sparse-reward env gets: on MountainCar-v0 a uniform random policy never reaches the flag in 200 steps, the drifting one does (bench/RESULTS.md: -200 with the guard from the start through 1M steps; solved without it). Once a rollout has had a signal (an episode ended, or the rewards differed), every uninformative rollout after it trains the critic only.")
 
 
 
@@ -174,7 +175,7 @@ ONLINE_ALGORITHMS: tuple[str, ...] = tuple(a for a, cls in CONFIG_CLASSES.items(
 """The algorithms that update once per env step (the slow ones per sample)."""
 
 
-ADDED_KEYS: dict[str, Any] = {"skip_uninformative": False}
+ADDED_KEYS: dict[str, Any] = {"skip_uninformative": False, "explore_before_signal": False}
 """Keys added after checkpoints were already being saved, with the value that reproduces how
 such a checkpoint trained (a resumed or --init-from run goes on as it was)."""
 

@@ -1,5 +1,5 @@
 """The defaults where no preset exists: where each value comes from, presets that pin what they
-rely on, and the hybrid's collapse guard (multiplier_std_floor) on returns that are all equal."""
+rely on, and the hybrid's collapse guard (skip_uninformative, explore_before_signal) on returns that are all equal."""
 
 from __future__ import annotations
 
@@ -98,20 +98,48 @@ def _rollout(rewards, terminated):
 
 def test_collapse_guard_skips_the_policy_step_of_a_rollout_without_signal_only():
     space = ConstantRewardEnv.observation_space, ConstantRewardEnv.action_space
-    guarded = make_agent("hybrid", make_config("hybrid"), *space)
-    assert not guarded.updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))  # equal rewards, time limits only
-    assert guarded.updates_policy(_rollout([-1, -1, -1], [0, 1, 0]))  # an episode ended: its length is a signal
-    assert guarded.updates_policy(_rollout([-1, 0.5, -1], [0, 0, 0]))  # rewards differ
+    for explore in (True, False):
+        guarded = make_agent("hybrid", make_config("hybrid", {"explore_before_signal": explore}), *space)
+        assert guarded.updates_policy(_rollout([-1, -1, -1], [0, 1, 0]))  # an episode ended: its length is a signal
+        assert not guarded.updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))  # equal rewards, time limits only
+        assert guarded.updates_policy(_rollout([-1, 0.5, -1], [0, 0, 0]))  # rewards differ
     unguarded = make_agent("hybrid", make_config("hybrid", {"skip_uninformative": False}), *space)
     assert unguarded.updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))
     assert make_agent("ppo", make_config("ppo"), *space).updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))  # PPO's min restores
+
+
+def test_before_the_first_signal_the_guard_lets_the_policy_explore():
+    space = ConstantRewardEnv.observation_space, ConstantRewardEnv.action_space
+    agent = make_agent("hybrid", make_config("hybrid"), *space)  # the defaults: explore_before_signal
+    assert agent.updates_policy(_rollout([-1, -1, -1], [0, 0, 0])) and agent.updates_policy(_rollout([-1, -1], [0, 0]))
+    assert agent.updates_policy(_rollout([-1, 0.5, -1], [0, 0, 0]))  # the first signal engages the guard
+    assert not agent.updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))
+    from_start = make_agent("hybrid", make_config("hybrid", {"explore_before_signal": False}), *space)
+    assert not from_start.updates_policy(_rollout([-1, -1, -1], [0, 0, 0]))
+
+
+def test_a_resumed_agent_keeps_its_guard_engaged_and_other_states_are_unchanged():
+    space = ConstantRewardEnv.observation_space, ConstantRewardEnv.action_space
+    agent = make_agent("hybrid", make_config("hybrid"), *space)
+    agent.updates_policy(_rollout([-1, 0.5], [0, 0]))
+    state = agent.state_dict()
+    assert state["signal_seen"] is True
+    resumed = make_agent("hybrid", make_config("hybrid"), *space)
+    resumed.load_state_dict(state)
+    assert not resumed.updates_policy(_rollout([-1, -1], [0, 0]))
+    fresh = make_agent("hybrid", make_config("hybrid"), *space)
+    fresh.load_state_dict({k: v for k, v in state.items() if k != "signal_seen"})  # saved before the key existed
+    assert fresh.updates_policy(_rollout([-1, -1], [0, 0]))
+    # a run without the switch (every preset) saves exactly the state it saved before it existed
+    off = make_agent("hybrid", make_config("hybrid", {"skip_uninformative": False}), *space)
+    assert "signal_seen" not in off.state_dict()
 
 
 def _policy_drift(env_id: str, guard: bool, updates: int = 4) -> tuple[float, float]:
     """(Mean KL(initial || final) of the policy, how far the critic moved) after `updates` updates on `env_id`, the critic
     pinned at its fixed point -1 / (1 - gamma) (with a little noise): what it converges to once
     every return has been -1 per step for a while."""
-    cfg = make_config("hybrid", {"skip_uninformative": guard, "normalize_reward": False, "num_envs": 4, "n_steps": 64,
+    cfg = make_config("hybrid", {"skip_uninformative": guard, "explore_before_signal": False, "normalize_reward": False, "num_envs": 4, "n_steps": 64,
                                  "batch_size": 64, "n_epochs": 4})
     torch.manual_seed(0)
     collector = VectorEnvCollector(env_id, {}, cfg.num_envs, seed=0)
@@ -148,7 +176,8 @@ def test_a_checkpoint_from_before_the_guard_resumes_without_it():
     from agents.config import saved_config, to_dict
 
     saved = to_dict(make_config("hybrid"))
-    del saved["skip_uninformative"]  # what a hybrid checkpoint saved before the key existed holds
+    del saved["skip_uninformative"], saved["explore_before_signal"]  # what a hybrid checkpoint saved before the keys existed holds
     assert saved_config("hybrid", saved).skip_uninformative is False
+    assert saved_config("hybrid", saved).explore_before_signal is False  # the guard as it was, from the start
     assert saved_config("hybrid", {**saved, "skip_uninformative": True}).skip_uninformative is True
     assert saved_config("ppo", to_dict(make_config("ppo"))) == make_config("ppo")

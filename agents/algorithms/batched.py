@@ -184,6 +184,10 @@ class HybridAgent(BatchedAgent):
     config_class = HybridConfig
     cfg: HybridConfig
 
+    def __init__(self, cfg: HybridConfig, observation_space, action_space):
+        super().__init__(cfg, observation_space, action_space)
+        self.signal_seen = False  # a rollout with a signal has been learnt from: the collapse guard is engaged
+
     def multiplier(self, q_hat, baseline):
         return q_hat if self.cfg.multiplier == "q" else q_hat - baseline
 
@@ -200,9 +204,23 @@ class HybridAgent(BatchedAgent):
         # is equal, and the advantages are only the critic's noise, which standardising blows up
         # to full-size steps. Eq. 21 has no term pulling the policy back (PPO's min has), so on
         # such rollouts the policy random-walks to low entropy. The critic still learns from them.
+        # Before the run's first signal there is nothing learnt to lose, and that random walk is
+        # the only exploration a sparse-reward env gets (explore_before_signal).
         if not self.cfg.skip_uninformative:
             return True
-        return bool(rollout.terminated.any()) or float(np.ptp(rollout.rewards)) > 0.0
+        informative = bool(rollout.terminated.any()) or float(np.ptp(rollout.rewards)) > 0.0
+        self.signal_seen = self.signal_seen or informative
+        return informative or (self.cfg.explore_before_signal and not self.signal_seen)
+
+    def state_dict(self):
+        state = super().state_dict()
+        if self.cfg.skip_uninformative and self.cfg.explore_before_signal:  # a resumed run keeps its guard engaged
+            state["signal_seen"] = self.signal_seen
+        return state
+
+    def load_state_dict(self, state) -> None:
+        super().load_state_dict(state)
+        self.signal_seen = bool(state.get("signal_seen", False))
 
     # ----- critic 'q': q_w(s,a) by SARSA TD(0) ----------------------------------------
     def make_critic(self) -> nn.Module:
