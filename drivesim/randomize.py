@@ -11,7 +11,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 
 | key                 | unit          | what is drawn at each reset                                   |
 |---------------------|---------------|---------------------------------------------------------------|
-| `track_scale`       | x track size  | the track enlarged by this factor (1 <= x <= 3): longer straights, wider bends, the same width |
+| `track_scale`       | x track size  | the track scaled by this factor (0.5 <= x <= 3), the same width: above 1 longer straights and wider bends; below 1 tighter bends, down to half the width + 2 m of radius (the builtin hairpins: 7.5 m on a 10 m road) |
 | `width_scale`       | x track width | the track narrowed to this share of its width (0 < x <= 1)    |
 | `friction`          | x dry asphalt | tyre grip multiplier                                          |
 | `sensor_noise`      | m             | std of the Gaussian noise on every ray                        |
@@ -41,7 +41,8 @@ The presets, and the real conditions they stand for:
 ``track_scale`` is in neither preset (so their draws are unchanged); a training table adds it
 (``{"base": "full", "track_scale": [1, 2]}``): generated tracks are 0.5-1 km round with bends
 of 12 m radius and more, where nothing is learnt above about 25 m/s; enlarged, they hold the
-long fast sweeps of a circuit like the builtin ``flow`` (2.4 km, laps at 34 m/s).
+long fast sweeps of a circuit like the builtin ``flow`` (2.4 km, laps at 34 m/s); shrunk
+(``[0.6, 1]``), their bends tighten towards the hairpins circuit's.
 
 Reproducibility: at each reset the env takes one draw from ``self.np_random`` and seeds a
 fresh generator with it and the track's name (``numpy.random.default_rng([draw,
@@ -70,7 +71,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from .config import EnvConfigError
-from .tracks import Obstacle, Track
+from .polyline import vertex_curvature
+from .tracks import Obstacle, Track, TrackError
 
 __all__ = ["Randomization", "WorldDraw", "PRESETS", "BEHAVIOURS", "PASSING_LANE", "track_key"]
 
@@ -81,6 +83,8 @@ PASSING_LANE = 5.0
 #: no obstacle or traffic car is placed from this far behind the start to this far ahead, metres
 START_CLEAR_BEHIND = 15.0
 START_CLEAR_AHEAD = 40.0
+#: a shrunk track's sharpest bend keeps this much radius beyond half the road's width, metres
+SHRINK_MARGIN = 2.0
 #: randomised obstacles (and traffic cars) keep at least this far apart along the track, metres
 MIN_SPACING = 25.0
 
@@ -101,7 +105,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 # key -> (integer?, low bound, low bound open?, high bound): the values a range may take
 _BOUNDS: dict[str, tuple[bool, float, bool, float]] = {
-    "track_scale": (False, 1.0, False, 3.0),
+    "track_scale": (False, 0.5, False, 3.0),
     "width_scale": (False, 0.0, True, 1.0),
     "friction": (False, 0.0, True, 2.0),
     "sensor_noise": (False, 0.0, False, 5.0),
@@ -344,9 +348,12 @@ def narrowed(track: Track, scale: float) -> Track:
 def scaled(track: Track, scale: float) -> Track:
     """``track`` enlarged ``scale`` times about the origin, its width kept: the centreline, the
     start pose and each obstacle's place along the track (its lateral offset and size kept).
-    Enlarging keeps a valid track valid (every radius of curvature grows, the width does not)."""
+    Enlarging keeps a valid track valid (every radius of curvature grows, the width does not);
+    below 1 see :func:`shrunk`."""
     if scale == 1.0:
         return track
+    if scale < 1.0:
+        return shrunk(track, scale)
     start = None
     if track.start is not None:
         x, y, h = track.start
@@ -358,6 +365,29 @@ def scaled(track: Track, scale: float) -> Track:
         obstacles.append(Obstacle(x, y, ob.length, ob.width, ob.angle))  # headings do not change
     return Track(track.name, track.width, track.centerline * scale, track.control_points * scale, tuple(obstacles),
                  start, track.description, track.source, track.traffic)
+
+
+def shrunk(track: Track, scale: float) -> Track:
+    """``track`` shrunk ``scale`` (< 1) times about the origin, its width kept: tighter bends and
+    shorter straights (a generated track's 12 m bends become hairpins). Shrinking can make a
+    track invalid, so the scale is raised until its sharpest bend keeps :data:`SHRINK_MARGIN`
+    beyond half the width, and the result is validated as any track is (``Track.from_points``:
+    the walls may not cross); a track that fails, or that has its own obstacles, start pose or
+    traffic (placed for its size), is kept as it is. ``info["randomization"]["length"]`` says
+    which length was driven."""
+    if track.obstacles or track.start is not None or track.traffic:
+        return track
+    k = np.abs(vertex_curvature(track.centerline))
+    sharpest = float(((np.roll(k, 1) + k + np.roll(k, -1)) / 3).max())  # as Track's own curvature check smooths
+    scale = max(scale, (track.half_width + SHRINK_MARGIN) * sharpest)
+    if scale >= 1.0:
+        return track
+    try:
+        return Track.from_points(track.name, track.width, track.centerline * scale, smooth=False,
+                                 description=track.description, source=track.source,
+                                 min_radius=track.half_width + SHRINK_MARGIN - 0.01)
+    except TrackError:
+        return track
 
 
 def _scaled_point(track: Track, scale: float, s: float, lat: float) -> tuple[float, float, float]:

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 import drivesim
+from drivesim.polyline import vertex_curvature
 from drivesim.randomize import PASSING_LANE, PRESETS, Randomization
+from drivesim.tracks import generate_track
 
 from test_sim_env import rollout_digest
 
@@ -243,7 +245,7 @@ def test_track_scale_enlarges_the_track_keeps_width_and_obstacles_and_leaves_pre
         _, s, lat = track.project(ob.x, ob.y)
         assert lat == pytest.approx(3.0, abs=0.05) and s == pytest.approx(60.0 * scale, rel=0.01)
     with pytest.raises(ValueError, match="randomize.track_scale"):
-        gym.make("drivesim/RandomTrack-v0", randomize={"track_scale": [0.5, 1.0]})
+        gym.make("drivesim/RandomTrack-v0", randomize={"track_scale": [0.4, 1.0]})
     # with full's keys and a scale, a generated track is enlarged and still drawn reproducibly
     table = {"base": "full", "track_scale": [1.0, 2.0]}
     a = gym.make("drivesim/RandomTrack-v0", randomize=table)
@@ -257,3 +259,39 @@ def test_track_scale_enlarges_the_track_keeps_width_and_obstacles_and_leaves_pre
         sx, sy, _ = sim.track.start_pose
         assert abs(sim.track.project(x, y)[2]) < 1.0 and np.hypot(x - sx, y - sy) < 1.0
         assert not any(big.step(np.array([0.0, 0.5], np.float32))[2] for _ in range(20))
+
+
+def _sharpest_radius(track) -> float:
+    k = np.abs(vertex_curvature(track.centerline))
+    return 1.0 / float(((np.roll(k, 1) + k + np.roll(k, -1)) / 3).max())
+
+
+def test_track_scale_below_one_tightens_the_bends_to_a_drivable_limit_and_the_reference_laps_them():
+    from drivesim.randomize import SHRINK_MARGIN, shrunk
+
+    for seed in range(8):
+        track = generate_track(seed)
+        small = shrunk(track, 0.5)  # deeper than any generated track allows: raised to its limit
+        assert small.width == track.width and small.length < 0.75 * track.length
+        assert _sharpest_radius(small) < _sharpest_radius(track)
+        assert _sharpest_radius(small) >= track.half_width + SHRINK_MARGIN - 0.05
+    env = gym.make("drivesim/RandomTrack-v0", randomize={"base": "full", "track_scale": [0.6, 0.6]})
+    driver = drivesim.ReferenceDriver(env)
+    for seed in range(3):  # still valid tracks: the reference driver laps them without a touch
+        obs, info = env.reset(seed=seed)
+        driver.reset()
+        assert _sharpest_radius(env.unwrapped.track) < 12.0  # tighter than a generated track may be
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(driver(obs))
+            done = terminated or truncated
+        assert info["laps"] >= 1 and info["collisions"] == 0, (seed, info["laps"], info["collisions"])
+
+
+def test_a_track_with_its_own_obstacles_is_not_shrunk():
+    env = gym.make("drivesim/Track-v0", track="oval", obstacles=[{"s": 60.0, "offset": 3.0, "length": 1.0, "width": 1.0}],
+                   randomize={"track_scale": 0.6})
+    plain = gym.make("drivesim/Track-v0", track="oval", obstacles=[{"s": 60.0, "offset": 3.0, "length": 1.0, "width": 1.0}])
+    _, info = env.reset(seed=0)
+    plain.reset(seed=0)
+    assert info["randomization"]["length"] == pytest.approx(plain.unwrapped.track.length)
