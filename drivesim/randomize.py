@@ -38,7 +38,7 @@ The presets, and the real conditions they stand for:
 | `traffic_speed`   | 10 - 15 m/s   | 8 - 20 m/s     | the cars' desired speeds: 36-54 km/h, a town road; full 29-72 km/h |
 | `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; now and then a car broken down on the shoulder |
 
-``track_scale`` is in neither preset (so their draws are unchanged); a training table adds it
+``track_scale`` (:mod:`drivesim.resize`) is in neither preset (so their draws are unchanged); a training table adds it
 (``{"base": "full", "track_scale": [1, 2]}``): generated tracks are 0.5-1 km round with bends
 of 12 m radius and more, where nothing is learnt above about 25 m/s; enlarged, they hold the
 long fast sweeps of a circuit like the builtin ``flow`` (2.4 km, laps at 34 m/s); shrunk
@@ -71,8 +71,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from .config import EnvConfigError
-from .polyline import vertex_curvature
-from .tracks import Obstacle, Track, TrackError
+from .resize import scaled
+from .tracks import Obstacle, Track
 
 __all__ = ["Randomization", "WorldDraw", "PRESETS", "BEHAVIOURS", "PASSING_LANE", "track_key"]
 
@@ -83,8 +83,6 @@ PASSING_LANE = 5.0
 #: no obstacle or traffic car is placed from this far behind the start to this far ahead, metres
 START_CLEAR_BEHIND = 15.0
 START_CLEAR_AHEAD = 40.0
-#: a shrunk track's sharpest bend keeps this much radius beyond half the road's width, metres
-SHRINK_MARGIN = 2.0
 #: randomised obstacles (and traffic cars) keep at least this far apart along the track, metres
 MIN_SPACING = 25.0
 
@@ -343,59 +341,6 @@ def narrowed(track: Track, scale: float) -> Track:
         return track
     return Track(track.name, 2 * half, track.centerline, track.control_points, track.obstacles, track.start,
                  track.description, track.source)
-
-
-def scaled(track: Track, scale: float) -> Track:
-    """``track`` enlarged ``scale`` times about the origin, its width kept: the centreline, the
-    start pose and each obstacle's place along the track (its lateral offset and size kept).
-    Enlarging keeps a valid track valid (every radius of curvature grows, the width does not);
-    below 1 see :func:`shrunk`."""
-    if scale == 1.0:
-        return track
-    if scale < 1.0:
-        return shrunk(track, scale)
-    start = None
-    if track.start is not None:
-        x, y, h = track.start
-        start = (x * scale, y * scale, h)
-    obstacles = []
-    for ob in track.obstacles:
-        _, s, lat = track.project(ob.x, ob.y)
-        x, y, _ = _scaled_point(track, scale, s, lat)
-        obstacles.append(Obstacle(x, y, ob.length, ob.width, ob.angle))  # headings do not change
-    return Track(track.name, track.width, track.centerline * scale, track.control_points * scale, tuple(obstacles),
-                 start, track.description, track.source, track.traffic)
-
-
-def shrunk(track: Track, scale: float) -> Track:
-    """``track`` shrunk ``scale`` (< 1) times about the origin, its width kept: tighter bends and
-    shorter straights (a generated track's 12 m bends become hairpins). Shrinking can make a
-    track invalid, so the scale is raised until its sharpest bend keeps :data:`SHRINK_MARGIN`
-    beyond half the width, and the result is validated as any track is (``Track.from_points``:
-    the walls may not cross); a track that fails, or that has its own obstacles, start pose or
-    traffic (placed for its size), is kept as it is. ``info["randomization"]["length"]`` says
-    which length was driven."""
-    if track.obstacles or track.start is not None or track.traffic:
-        return track
-    k = np.abs(vertex_curvature(track.centerline))
-    sharpest = float(((np.roll(k, 1) + k + np.roll(k, -1)) / 3).max())  # as Track's own curvature check smooths
-    scale = max(scale, (track.half_width + SHRINK_MARGIN) * sharpest)
-    if scale >= 1.0:
-        return track
-    try:
-        return Track.from_points(track.name, track.width, track.centerline * scale, smooth=False,
-                                 description=track.description, source=track.source,
-                                 min_radius=track.half_width + SHRINK_MARGIN - 0.01)
-    except TrackError:
-        return track
-
-
-def _scaled_point(track: Track, scale: float, s: float, lat: float) -> tuple[float, float, float]:
-    """The point ``lat`` metres beside arc length ``s * scale`` of ``track`` enlarged ``scale``
-    times (scaling moves the centreline point, not its heading)."""
-    x, y, h = track.point_at(s, 0.0)
-    n = (-math.sin(h), math.cos(h))
-    return x * scale + lat * n[0], y * scale + lat * n[1], h
 
 
 def _start_s(track: Track) -> float:

@@ -267,7 +267,7 @@ def _sharpest_radius(track) -> float:
 
 
 def test_track_scale_below_one_tightens_the_bends_to_a_drivable_limit_and_the_reference_laps_them():
-    from drivesim.randomize import SHRINK_MARGIN, shrunk
+    from drivesim.resize import SHRINK_MARGIN, shrunk
 
     for seed in range(8):
         track = generate_track(seed)

@@ -1,0 +1,69 @@
+"""A track scaled about the origin with its width kept (``randomize``'s ``track_scale``):
+enlarged, longer straights and wider bends; shrunk, tighter bends, down to a drivable limit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .polyline import vertex_curvature
+from .tracks import Obstacle, Track, TrackError
+
+__all__ = ["scaled", "shrunk", "SHRINK_MARGIN"]
+
+#: a shrunk track's sharpest bend keeps this much radius beyond half the road's width, metres
+SHRINK_MARGIN = 2.0
+
+
+def scaled(track: Track, scale: float) -> Track:
+    """``track`` enlarged ``scale`` times about the origin, its width kept: the centreline, the
+    start pose and each obstacle's place along the track (its lateral offset and size kept).
+    Enlarging keeps a valid track valid (every radius of curvature grows, the width does not);
+    below 1 see :func:`shrunk`."""
+    if scale == 1.0:
+        return track
+    if scale < 1.0:
+        return shrunk(track, scale)
+    start = None
+    if track.start is not None:
+        x, y, h = track.start
+        start = (x * scale, y * scale, h)
+    obstacles = []
+    for ob in track.obstacles:
+        _, s, lat = track.project(ob.x, ob.y)
+        x, y, _ = _scaled_point(track, scale, s, lat)
+        obstacles.append(Obstacle(x, y, ob.length, ob.width, ob.angle))  # headings do not change
+    return Track(track.name, track.width, track.centerline * scale, track.control_points * scale, tuple(obstacles),
+                 start, track.description, track.source, track.traffic)
+
+
+def shrunk(track: Track, scale: float) -> Track:
+    """``track`` shrunk ``scale`` (< 1) times about the origin, its width kept: tighter bends and
+    shorter straights (a generated track's 12 m bends become hairpins). Shrinking can make a
+    track invalid, so the scale is raised until its sharpest bend keeps :data:`SHRINK_MARGIN`
+    beyond half the width, and the result is validated as any track is (``Track.from_points``:
+    the walls may not cross); a track that fails, or that has its own obstacles, start pose or
+    traffic (placed for its size), is kept as it is. ``info["randomization"]["length"]`` says
+    which length was driven."""
+    if track.obstacles or track.start is not None or track.traffic:
+        return track
+    k = np.abs(vertex_curvature(track.centerline))
+    sharpest = float(((np.roll(k, 1) + k + np.roll(k, -1)) / 3).max())  # as Track's own curvature check smooths
+    scale = max(scale, (track.half_width + SHRINK_MARGIN) * sharpest)
+    if scale >= 1.0:
+        return track
+    try:
+        return Track.from_points(track.name, track.width, track.centerline * scale, smooth=False,
+                                 description=track.description, source=track.source,
+                                 min_radius=track.half_width + SHRINK_MARGIN - 0.01)
+    except TrackError:
+        return track
+
+
+def _scaled_point(track: Track, scale: float, s: float, lat: float) -> tuple[float, float, float]:
+    """The point ``lat`` metres beside arc length ``s * scale`` of ``track`` enlarged ``scale``
+    times (scaling moves the centreline point, not its heading)."""
+    x, y, h = track.point_at(s, 0.0)
+    n = (-math.sin(h), math.cos(h))
+    return x * scale + lat * n[0], y * scale + lat * n[1], h
