@@ -42,18 +42,17 @@ from drivesim.evaluation import (TEST_SEED_START, heldout_tracks, nan_to_none, p
 
 class CheckpointDriver:
     """A driver factory (picklable, for worker processes): the deterministic policy of an
-    ``agents`` checkpoint (a file, a run directory or ``pretrained``), checked against the env."""
+    ``agents`` checkpoint (a file, a run directory or a shipped name such as ``pretrained-robust``),
+    checked against the env."""
 
     def __init__(self, checkpoint: str):
         self.checkpoint = checkpoint
         self._policy = None
 
     def path(self) -> Path:
-        if self.checkpoint == "pretrained":
-            from drivesim_cli.checkpoints import resolve_checkpoint
+        from drivesim_cli.checkpoints import resolve_checkpoint
 
-            return Path(resolve_checkpoint("pretrained"))
-        return Path(self.checkpoint)
+        return Path(resolve_checkpoint(self.checkpoint))
 
     def __call__(self, env):
         if self._policy is None:
@@ -143,7 +142,8 @@ def targets(results: dict[str, dict[str, Any]]) -> list[tuple[str, bool]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", default="pretrained", help="the hybrid driver: checkpoint, run directory or 'pretrained'")
+    ap.add_argument("--checkpoint", default="pretrained", help="the hybrid driver: checkpoint, run directory or a shipped name "
+                                                                "('pretrained', 'pretrained-robust')")
     ap.add_argument("--sb3", metavar="MODEL.zip", help="also judge this SB3 PPO model")
     ap.add_argument("--sb3-vecnormalize", metavar="FILE.pkl", help="the SB3 model's VecNormalize statistics")
     ap.add_argument("--train-sb3", type=int, metavar="STEPS", help="first train SB3 PPO for STEPS env steps, then judge it")
@@ -161,6 +161,12 @@ def main() -> None:
     base = json.loads(args.env_kwargs)
     spec = parse_randomize(args.randomize)
     drivers: dict[str, Any] = {"hybrid": CheckpointDriver(args.checkpoint)}
+    from drivesim_cli import CLIError
+
+    try:  # a bad --checkpoint fails now, not after --train-sb3's hour
+        drivers["hybrid"].path()
+    except CLIError as err:
+        ap.error(str(err))
     if args.train_sb3:
         drivers["sb3-ppo"] = train_sb3(args.train_sb3, args.sb3_seed, json.loads(args.sb3_env_kwargs), args.sb3_out)
     elif args.sb3:
