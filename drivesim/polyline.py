@@ -94,6 +94,16 @@ def vertex_curvature(pts: np.ndarray) -> np.ndarray:
     return turn / ds
 
 
+def smoothed_curvature(pts: np.ndarray, absolute: bool = False) -> np.ndarray:
+    """:func:`vertex_curvature` (or its magnitude, ``absolute``) averaged over each vertex and its
+    two neighbours: a sampled spline's curvature less its rounding, and a single kink judged by
+    its neighbourhood (the measure a track's curvature check and its readers use)."""
+    k = vertex_curvature(pts)
+    if absolute:
+        k = np.abs(k)
+    return (np.roll(k, 1) + k + np.roll(k, -1)) / 3
+
+
 def simplify_closed(pts: np.ndarray, tol: float = 0.02, max_run: int = 24) -> np.ndarray:
     """Drop vertices of the closed polyline ``pts`` while every dropped vertex stays within
     ``tol`` metres of the chord that replaces it (at most ``max_run`` segments merged).

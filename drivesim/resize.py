@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from .polyline import vertex_curvature
+from .polyline import smoothed_curvature
 from .tracks import Obstacle, Track, TrackError
 
 __all__ = ["scaled", "shrunk", "SHRINK_MARGIN"]
@@ -48,8 +46,7 @@ def shrunk(track: Track, scale: float) -> Track:
     which length was driven."""
     if track.obstacles or track.start is not None or track.traffic:
         return track
-    k = np.abs(vertex_curvature(track.centerline))
-    sharpest = float(((np.roll(k, 1) + k + np.roll(k, -1)) / 3).max())  # as Track's own curvature check smooths
+    sharpest = float(smoothed_curvature(track.centerline, absolute=True).max())  # as Track's own check measures it
     scale = max(scale, (track.half_width + SHRINK_MARGIN) * sharpest)
     if scale >= 1.0:
         return track

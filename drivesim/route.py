@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from .polyline import vertex_curvature
+from .polyline import smoothed_curvature
 from .tracks import Track
 
 __all__ = ["RoutePreview", "ROUTE_EDGES", "ROUTE_DIMS", "CURVATURE_SCALE"]
@@ -38,10 +38,7 @@ class RoutePreview:
     """The route readings of one track, precomputed once per track."""
 
     def __init__(self, track: Track):
-        n = len(track.centerline)
-        k = vertex_curvature(track.centerline)
-        k = (np.roll(k, 1) + k + np.roll(k, -1)) / 3.0  # a sampled spline's curvature, less its rounding
-        k = np.clip(k * CURVATURE_SCALE, -1.0, 1.0)
+        k = np.clip(smoothed_curvature(track.centerline) * CURVATURE_SCALE, -1.0, 1.0)
         L = track.length
         tiles = 2 + math.ceil(ROUTE_EDGES[-1] / L)  # the bands may wrap round a short track more than once
         s0 = track.cum_s[:-1]
@@ -53,16 +50,15 @@ class RoutePreview:
         self._cy = track.centerline[:, 1].tolist()
         self._nx = track.normals[:, 0].tolist()
         self._ny = track.normals[:, 1].tolist()
-        self._n = n
 
     def readings(self, segment: int, s: float, x: float, y: float) -> np.ndarray:
         """The readings for a car at ``(x, y)`` whose projection is on ``segment``, ``s`` m along."""
         i = segment
         lateral = ((x - self._cx[i]) * self._nx[i] + (y - self._cy[i]) * self._ny[i]) / self._half_width
         idx = np.searchsorted(self._s, s + self._edges)  # first vertex at or past each edge
-        starts = idx[:-1]
-        sharpest_left = np.maximum.reduceat(self._k, np.append(starts, idx[-1]))[:-1]
-        sharpest_right = np.minimum.reduceat(self._k, np.append(starts, idx[-1]))[:-1]
+        # band j is vertices idx[j]:idx[j + 1] (idx[j] alone when it holds none); the last slice runs off the end
+        sharpest_left = np.maximum.reduceat(self._k, idx)[:-1]
+        sharpest_right = np.minimum.reduceat(self._k, idx)[:-1]
         bends = np.where(sharpest_left >= -sharpest_right, sharpest_left, sharpest_right)
         out = np.empty(ROUTE_DIMS, np.float32)
         out[0] = -1.0 if lateral < -1.0 else (1.0 if lateral > 1.0 else lateral)

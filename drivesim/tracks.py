@@ -57,7 +57,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .polyline import catmull_rom_closed, crossing_pairs, densify, vertex_curvature
+from .polyline import catmull_rom_closed, crossing_pairs, densify, smoothed_curvature, vertex_curvature
 
 __all__ = [
     "Track",
@@ -333,9 +333,7 @@ def _radius_needed(width: float, min_radius: float | None) -> float:
 
 
 def _check_curvature(src: str, pts: np.ndarray, raw: np.ndarray, width: float, min_radius: float | None) -> None:
-    k = np.abs(vertex_curvature(pts))
-    # smooth over 3 samples so that a single kink is judged by its neighbourhood
-    k3 = (np.roll(k, 1) + k + np.roll(k, -1)) / 3
+    k3 = smoothed_curvature(pts, absolute=True)  # a single kink judged by its neighbourhood
     i = int(np.argmax(k3))
     radius = 1.0 / max(k3[i], 1e-12)
     need = _radius_needed(width, min_radius)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import drivesim
-from drivesim.polyline import vertex_curvature
+from drivesim.polyline import smoothed_curvature
 from drivesim.randomize import PASSING_LANE, PRESETS, Randomization
 from drivesim.tracks import generate_track
 
@@ -262,8 +262,7 @@ def test_track_scale_enlarges_the_track_keeps_width_and_obstacles_and_leaves_pre
 
 
 def _sharpest_radius(track) -> float:
-    k = np.abs(vertex_curvature(track.centerline))
-    return 1.0 / float(((np.roll(k, 1) + k + np.roll(k, -1)) / 3).max())
+    return 1.0 / float(smoothed_curvature(track.centerline, absolute=True).max())
 
 
 def test_track_scale_below_one_tightens_the_bends_to_a_drivable_limit_and_the_reference_laps_them():

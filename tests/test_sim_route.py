@@ -8,7 +8,7 @@ import pytest
 
 import drivesim
 from drivesim import observation_settings
-from drivesim.polyline import vertex_curvature
+from drivesim.polyline import smoothed_curvature
 from drivesim.route import CURVATURE_SCALE, ROUTE_DIMS, ROUTE_EDGES, RoutePreview
 from drivesim.tracks import Track, generate_track
 
@@ -34,8 +34,7 @@ def test_on_a_circle_every_band_reads_its_curvature_with_the_turns_sign(clockwis
 
 def _brute_force(track: Track, s: float) -> np.ndarray:
     """Each band's sharpest smoothed vertex curvature, by walking every vertex (with wrap)."""
-    k = vertex_curvature(track.centerline)
-    k = np.clip((np.roll(k, 1) + k + np.roll(k, -1)) / 3.0 * CURVATURE_SCALE, -1, 1)
+    k = np.clip(smoothed_curvature(track.centerline) * CURVATURE_SCALE, -1, 1)
     s0, L = track.cum_s[:-1], track.length
     out = []
     for a, b in zip(ROUTE_EDGES[:-1], ROUTE_EDGES[1:]):
