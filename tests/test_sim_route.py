@@ -49,7 +49,6 @@ def _brute_force(track: Track, s: float) -> np.ndarray:
 def test_the_bands_match_a_walk_over_every_vertex_across_the_start_line():
     track = generate_track(7)
     route = RoutePreview(track)
-    x, y, _ = track.point_at(0.0)
     for s in [0.0, 3.3, track.length / 2, track.length - 120.0, track.length - 1.0]:
         seg = int(np.searchsorted(track.cum_s, s, side="right") - 1)
         got = route.readings(seg, s, *track.point_at(s)[:2])
