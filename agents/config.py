@@ -125,6 +125,7 @@ class BatchedConfig(CommonConfig):
     ent_coef: float = _f(0.0, "Entropy bonus coefficient.")
     vf_coef: float = _f(0.5, "Critic loss coefficient.")
     target_kl: float = _f(0.0, "Stop the epochs of an update early when approx KL exceeds this (0 disables).")
+    kl_lr_target: float = _f(0.0, "Adapt the learning rate to the policy's step size (0 disables): after an update whose mean approx KL exceeded twice this, the lr (as lr_schedule gives it) is scaled by 1/1.5 from the next update on; after one below half of it, by 1.5, never above the schedule's own lr. The scale is saved in checkpoints.")
     critic_warmup: int = _f(0, "Updates at the start of a run (of each train, resume or --init-from leg) that train the critic only: for a run that starts from an actor fitted elsewhere (agents/imitation.py), so that its first policy steps follow a critic that has seen its returns, not an untrained one's noise.")
     collection: str = _f("sequential", "'sequential': collect a rollout, then learn from it. 'overlapped': a collector process collects the next rollout with the policy before this update while this process learns (both cores; one rollout of policy lag, the ratios against the policy that collected; reproducible too, but another run than 'sequential'; it pays only with an idle second core); local collectors only (see agents/pipeline.py).", ("sequential", "overlapped"))
 
@@ -139,8 +140,9 @@ class BatchedConfig(CommonConfig):
             raise ConfigError(f"config key 'gae_lambda': must be in [0, 1], got {self.gae_lambda!r}")
         if not 0 < self.clip_eps < 1:
             raise ConfigError(f"config key 'clip_eps': must be in (0, 1), got {self.clip_eps!r}")
-        if self.target_kl < 0:
-            raise ConfigError(f"config key 'target_kl': must be >= 0 (0 disables), got {self.target_kl!r}")
+        for name in ("target_kl", "kl_lr_target"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"config key '{name}': must be >= 0 (0 disables), got {getattr(self, name)!r}")
         if self.batch_size > self.n_steps * self.num_envs:
             raise ConfigError(f"config key 'batch_size': {self.batch_size} exceeds the rollout size n_steps * num_envs = {self.n_steps * self.num_envs}")
 
@@ -155,6 +157,8 @@ class HybridConfig(BatchedConfig):
     multiplier: str = _f("normalized", "What multiplies log clip(rho): 'q' = the action value (q_w(s,a), or the GAE return with critic 'v') as in eq. 21; 'q-v' = that minus V(s); 'normalized' = (q - V) normalised per minibatch.", ("q", "q-v", "normalized"))
     skip_uninformative: bool = _f(True, "The collapse guard: a rollout in which every reward is the same and no episode terminated (only time limits: MountainCar-v0 or Acrobot-v1 before the goal is first reached, CartPole-v1 once every episode lasts) trains the critic only, not the actor. Its returns are all equal, so its advantages are only the critic's noise, which the normalised multiplier blows up to full-size steps, and eq. 21 has no term pulling the policy back (PPO's min has): measured, the policy's entropy random-walks down (1.10 -> 0.76 in 100k steps of a constant-reward env; PPO's stays at 0.95-1.0).")
     explore_before_signal: bool = _f(True, "With skip_uninformative: the guard engages only from the run's first rollout with a signal on. Before it the policy has learnt nothing for the noise steps to destroy, and their drift is the only exploration a sparse-reward env gets: on MountainCar-v0 a uniform random policy never reaches the flag in 200 steps, the drifting one does (bench/RESULTS.md: -200 with the guard from the start through 1M steps; solved without it). Once a rollout has had a signal (an episode ended, or the rewards differed), every uninformative rollout after it trains the critic only.")
+    kl_lr_target: float = _f(0.01, BatchedConfig.__dataclass_fields__["kl_lr_target"].metadata["doc"] + " On by default for the hybrid: eq. 21 drops a sample once its ratio leaves the clip range and has no term pulling an overshooting policy back (PPO's min has), and at a fixed lr its updates on LunarLanderContinuous-v3 reached approx KL 0.05-0.23; with the lr following a target of 0.01 the worst of 5 seeds at 1M steps went from 1 to 96 (last 10 % return) and their mean from 95 to 127 (bench/RESULTS.md, 'a step size that follows the KL').")
+    lr_schedule: str = _f("constant", "Learning-rate schedule over the budget: 'constant' or 'linear' (to 0). Constant by default for the hybrid, whose kl_lr_target already shrinks the lr where the steps grow too large: on LunarLanderContinuous-v3 the two are level over 4 seeds with it (last 10 % / eval 136.5 / 185.4 constant, 135.0 / 182.1 linear; bench/RESULTS.md, 'a step size that follows the KL'), and a run's steps then stay as large at its end as the KL allows.", ("constant", "linear"))
 
 
 
@@ -175,7 +179,7 @@ ONLINE_ALGORITHMS: tuple[str, ...] = tuple(a for a, cls in CONFIG_CLASSES.items(
 """The algorithms that update once per env step (the slow ones per sample)."""
 
 
-ADDED_KEYS: dict[str, Any] = {"skip_uninformative": False, "explore_before_signal": False}
+ADDED_KEYS: dict[str, Any] = {"skip_uninformative": False, "explore_before_signal": False, "kl_lr_target": 0.0}
 """Keys added after checkpoints were already being saved, with the value that reproduces how
 such a checkpoint trained (a resumed or --init-from run goes on as it was)."""
 

@@ -412,7 +412,7 @@ def write_run_checkpoint(path: str | Path, algo: str, env_id: str, env_kwargs: d
 # Config keys a resumed run may change in its config.toml: those read afresh at every update (the
 # rest shape the networks, the optimiser state or the envs, or are the algorithm: a new run).
 RESUMABLE_KEYS = ("lr", "lr_actor", "lr_critic", "lr_schedule", "clip_eps", "clip_schedule", "ent_coef", "vf_coef",
-                  "target_kl", "n_epochs", "batch_size", "n_steps", "max_grad_norm", "gae_lambda", "gamma",
+                  "target_kl", "kl_lr_target", "n_epochs", "batch_size", "n_steps", "max_grad_norm", "gae_lambda", "gamma",
                   "sde_sample_freq", "norm_adv", "clip_vloss", "torch_threads", "log_interval", "vectorization", "collection",
                   "critic_warmup")
 

@@ -1,5 +1,5 @@
 """The defaults where no preset exists: where each value comes from, presets that pin what they
-rely on, and the hybrid's collapse guard (skip_uninformative, explore_before_signal) on returns that are all equal."""
+rely on, the hybrid's collapse guard (skip_uninformative, explore_before_signal) on returns that are all equal, and its KL-adaptive step size (kl_lr_target)."""
 
 from __future__ import annotations
 
@@ -172,12 +172,47 @@ def test_collapse_guard_leaves_updates_with_a_signal_unchanged():
     assert _policy_drift("test/NoisyReward-v0", False) == _policy_drift("test/NoisyReward-v0", True)
 
 
-def test_a_checkpoint_from_before_the_guard_resumes_without_it():
+def test_a_checkpoint_from_before_the_guard_and_the_kl_target_resumes_without_them():
     from agents.config import saved_config, to_dict
 
     saved = to_dict(make_config("hybrid"))
-    del saved["skip_uninformative"], saved["explore_before_signal"]  # what a hybrid checkpoint saved before the keys existed holds
+    del saved["skip_uninformative"], saved["explore_before_signal"], saved["kl_lr_target"]  # what a hybrid checkpoint saved before the keys existed holds
     assert saved_config("hybrid", saved).skip_uninformative is False
+    assert saved_config("hybrid", saved).kl_lr_target == 0.0  # its lr as its schedule gave it
     assert saved_config("hybrid", saved).explore_before_signal is False  # the guard as it was, from the start
     assert saved_config("hybrid", {**saved, "skip_uninformative": True}).skip_uninformative is True
     assert saved_config("ppo", to_dict(make_config("ppo"))) == make_config("ppo")
+
+
+def test_the_kl_adaptive_step_size_shrinks_after_an_overshoot_and_recovers_up_to_the_schedule():
+    from agents.algorithms.batched import adapted_lr_scale
+
+    assert adapted_lr_scale(1.0, 0.05, 0.01) == pytest.approx(1 / 1.5)  # KL above 2x the target: smaller steps
+    assert adapted_lr_scale(0.5, 0.015, 0.01) == 0.5  # within [target/2, 2 target]: kept
+    assert adapted_lr_scale(0.5, 0.001, 0.01) == pytest.approx(0.75)  # below half: larger steps
+    assert adapted_lr_scale(0.9, 0.001, 0.01) == 1.0  # never above the schedule's own lr
+
+
+def _learn_updates(cfg, updates: int, agent=None):
+    collector = VectorEnvCollector("CartPole-v1", {}, cfg.num_envs, seed=0)
+    torch.manual_seed(0)
+    agent = agent or make_agent("hybrid", cfg, collector.observation_space, collector.action_space)
+    logs = [agent.learn(collector.collect(agent.act, cfg.n_steps), 1.0) for _ in range(updates)]
+    collector.close()
+    return agent, logs
+
+
+def test_with_a_kl_target_the_lr_follows_the_policy_step_and_a_resumed_run_keeps_its_scale():
+    shape = {"num_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 4, "lr": 3e-3, "lr_schedule": "constant"}
+    agent, logs = _learn_updates(make_config("hybrid", {**shape, "kl_lr_target": 1e-4}), 3)
+    # each update's KL is far above a tiny target, so each later update runs at 1/1.5 of the one before
+    assert all(log["approx_kl"] > 2e-4 for log in logs)
+    assert [log["lr"] for log in logs] == pytest.approx([3e-3, 2e-3, 3e-3 / 1.5 ** 2])
+    state = agent.state_dict()
+    assert state["lr_scale"] == pytest.approx(1 / 1.5 ** 3)
+    resumed = make_agent("hybrid", make_config("hybrid", {**shape, "kl_lr_target": 1e-4}), agent.observation_space, agent.action_space)
+    resumed.load_state_dict(state)
+    assert resumed.lr_scale == state["lr_scale"]
+    # without it (every preset) the lr is the schedule's, and the checkpoint holds what it always held
+    plain, logs = _learn_updates(make_config("hybrid", {**shape, "kl_lr_target": 0.0}), 2)
+    assert [log["lr"] for log in logs] == [3e-3, 3e-3] and "lr_scale" not in plain.state_dict()

@@ -32,6 +32,19 @@ from .base import Agent, schedule
 STAT_KEYS = ("policy_loss", "value_loss", "entropy", "approx_kl", "clipfrac")
 
 
+def adapted_lr_scale(scale: float, approx_kl: float, kl_target: float) -> float:
+    """The KL-adaptive step size (as rl_games' 'adaptive' schedule): smaller after an update
+    that moved the policy by more than twice the target, larger (never above 1) after one
+    that moved it by less than half of it. Why: eq. 21 drops a sample once its ratio leaves
+    the clip range, but nothing pulls it back (PPO's min does), so an overshooting update's
+    damage stays; bounding the KL per update bounds it."""
+    if approx_kl > 2.0 * kl_target:
+        return scale / 1.5
+    if approx_kl < 0.5 * kl_target:
+        return min(1.0, scale * 1.5)
+    return scale
+
+
 class BatchedAgent(Agent):
     """The rollout/epochs/minibatches loop with a state-value critic and GAE. Subclasses
     give `multiplier`, `standardize_multiplier` and `policy_loss`, and may override
@@ -50,13 +63,21 @@ class BatchedAgent(Agent):
         self.lr_schedule = schedule(cfg.lr_schedule, cfg.lr)
         self.clip_schedule = schedule(cfg.clip_schedule, cfg.clip_eps)
         self.updates_done = 0  # by this agent object: a resumed leg warms its critic up again
+        self.lr_scale = 1.0  # kl_lr_target's controller: what the schedule's lr is multiplied by
 
     def _modules(self):
         return {"actor": self.actor, "critic": self.critic, "optimizer": self.optimizer}
 
+    def state_dict(self):
+        state = super().state_dict()
+        if self.cfg.kl_lr_target > 0:  # (only then: a run without it saves what it always saved)
+            state["lr_scale"] = self.lr_scale
+        return state
+
     def load_state_dict(self, state) -> None:
         super().load_state_dict(state)
         self.flat_optimizer.adopt_state()  # the loaded moments into the flat buffers
+        self.lr_scale = float(state.get("lr_scale", 1.0))
 
     # ----- what the algorithms choose ---------------------------------------------------
     def multiplier(self, q_hat: np.ndarray, baseline: np.ndarray) -> np.ndarray:
@@ -102,7 +123,7 @@ class BatchedAgent(Agent):
     def learn(self, rollout, progress_remaining: float) -> dict[str, float]:
         cfg = self.cfg
         batch, returns, pred = self._rollout_batch(rollout)
-        lr = self.lr_schedule(progress_remaining)
+        lr = self.lr_schedule(progress_remaining) * self.lr_scale
         clip_eps = max(self.clip_schedule(progress_remaining), 1e-3)
         self._update_policy = self.updates_policy(rollout) and self.updates_done >= cfg.critic_warmup
         self.updates_done += 1
@@ -119,6 +140,8 @@ class BatchedAgent(Agent):
         out["multiplier_std"] = float(batch["mult"].std())  # before any per-minibatch standardisation
         out["lr"] = lr
         out["clip_eps"] = clip_eps
+        if cfg.kl_lr_target > 0 and self._update_policy:
+            self.lr_scale = adapted_lr_scale(self.lr_scale, out["approx_kl"], cfg.kl_lr_target)
         return {**out, **self.exploration_metrics()}
 
     def _rollout_batch(self, rollout):
