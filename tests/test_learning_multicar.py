@@ -14,7 +14,7 @@ CARS = 4
 SETTINGS = {"track": "oval", "max_steps": 100}
 CONFIG = {"num_envs": CARS, "vectorization": "auto", "n_steps": 64, "batch_size": 128, "n_epochs": 4,
           "lr": 3e-4, "log_std_init": -1.0, "gamma": 0.99,
-          "normalize_reward": False}  # as the driving presets (and the defaults this test was written with)
+          "normalize_reward": False, "lr_schedule": "linear", "kl_lr_target": 0.0}  # as the driving presets (and the defaults this test was written with)
 
 
 def test_every_car_feeds_one_learner():
