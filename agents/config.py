@@ -33,6 +33,15 @@ def _f(default: Any, doc: str, choices: tuple | None = None):
     return field(default=default, metadata=meta)
 
 
+def _doc(cls: type, name: str) -> str:
+    """The doc of ``cls``'s field ``name``: a subclass that changes its default adds why to it."""
+    return cls.__dataclass_fields__[name].metadata["doc"]
+
+
+def _choices(cls: type, name: str) -> tuple | None:
+    return cls.__dataclass_fields__[name].metadata.get("choices")
+
+
 @dataclass
 class CommonConfig:
     """Fields shared by every algorithm. Each algorithm's config class carries its name, `algo`."""
@@ -157,8 +166,9 @@ class HybridConfig(BatchedConfig):
     multiplier: str = _f("normalized", "What multiplies log clip(rho): 'q' = the action value (q_w(s,a), or the GAE return with critic 'v') as in eq. 21; 'q-v' = that minus V(s); 'normalized' = (q - V) normalised per minibatch.", ("q", "q-v", "normalized"))
     skip_uninformative: bool = _f(True, "The collapse guard: a rollout in which every reward is the same and no episode terminated (only time limits: MountainCar-v0 or Acrobot-v1 before the goal is first reached, CartPole-v1 once every episode lasts) trains the critic only, not the actor. Its returns are all equal, so its advantages are only the critic's noise, which the normalised multiplier blows up to full-size steps, and eq. 21 has no term pulling the policy back (PPO's min has): measured, the policy's entropy random-walks down (1.10 -> 0.76 in 100k steps of a constant-reward env; PPO's stays at 0.95-1.0).")
     explore_before_signal: bool = _f(True, "With skip_uninformative: the guard engages only from the run's first rollout with a signal on. Before it the policy has learnt nothing for the noise steps to destroy, and their drift is the only exploration a sparse-reward env gets: on MountainCar-v0 a uniform random policy never reaches the flag in 200 steps, the drifting one does (bench/RESULTS.md: -200 with the guard from the start through 1M steps; solved without it). Once a rollout has had a signal (an episode ended, or the rewards differed), every uninformative rollout after it trains the critic only.")
-    kl_lr_target: float = _f(0.01, BatchedConfig.__dataclass_fields__["kl_lr_target"].metadata["doc"] + " On by default for the hybrid: eq. 21 drops a sample once its ratio leaves the clip range and has no term pulling an overshooting policy back (PPO's min has), and at a fixed lr its updates on LunarLanderContinuous-v3 reached approx KL 0.05-0.23; with the lr following a target of 0.01 the worst of 5 seeds at 1M steps went from 1 to 96 (last 10 % return) and their mean from 95 to 127 (bench/RESULTS.md, 'a step size that follows the KL').")
-    lr_schedule: str = _f("constant", "Learning-rate schedule over the budget: 'constant' or 'linear' (to 0). Constant by default for the hybrid, whose kl_lr_target already shrinks the lr where the steps grow too large: on LunarLanderContinuous-v3 the two are level over 4 seeds with it (last 10 % / eval 136.5 / 185.4 constant, 135.0 / 182.1 linear; bench/RESULTS.md, 'a step size that follows the KL'), and a run's steps then stay as large at its end as the KL allows.", ("constant", "linear"))
+    kl_lr_target: float = _f(0.01, _doc(BatchedConfig, "kl_lr_target") + " On by default for the hybrid: eq. 21 drops a sample once its ratio leaves the clip range and has no term pulling an overshooting policy back (PPO's min has), and at a fixed lr its updates on LunarLanderContinuous-v3 reached approx KL 0.05-0.23; with the lr following a target of 0.01 the worst of 5 seeds at 1M steps went from 1 to 96 (last 10 % return) and their mean from 95 to 127 (bench/RESULTS.md, 'a step size that follows the KL').")
+    lr_schedule: str = _f("constant", _doc(BatchedConfig, "lr_schedule") + " Constant by default for the hybrid, whose kl_lr_target already shrinks the lr where the steps grow too large: on LunarLanderContinuous-v3 the two are level over 4 seeds with it (last 10 % / eval 136.5 / 185.4 constant, 135.0 / 182.1 linear; bench/RESULTS.md, 'a step size that follows the KL'), and a run's steps then stay as large at its end as the KL allows.",
+                          _choices(BatchedConfig, "lr_schedule"))
 
 
 
