@@ -57,7 +57,7 @@ class CommonConfig:
     normalize_obs: bool = _f(True, "Normalise observations by a running mean/std (saved in checkpoints).")
     normalize_reward: bool = _f(False, "Scale rewards by the running std of the discounted return (as SB3's VecNormalize).")
     clip_obs: float = _f(10.0, "Clip normalised observations to [-clip_obs, clip_obs].")
-    exploration: str = _f("gaussian", "Continuous actions only: 'gaussian' (white noise, state-independent std) or 'gsde' (generalised state-dependent exploration: noise time-correlated through the state, resampled every sde_sample_freq steps).", ("gaussian", "gsde"))
+    exploration: str = _f("gaussian", "Continuous actions only: 'gaussian' (white noise, state-independent std) or 'gsde' (generalised state-dependent exploration: noise time-correlated through the state, resampled every sde_sample_freq steps). Not the default, but worth a try on a task like LunarLanderContinuous-v3: there gSDE with log_std_init = -2, W held for the episode, reached SB3 PPO's training return where white noise does not (207.1 against 204.9 over 3 seeds at 1M steps), while no gSDE setting also served Pendulum-v1 and MountainCarContinuous-v0 (bench/RESULTS.md, 'why the std stays high, and gSDE').", ("gaussian", "gsde"))
     log_std_init: float = _f(0.0, "Continuous actions: initial log std (of the action noise, or of the gSDE weight noise).")
     sde_sample_freq: int = _f(-1, "gSDE: resample the noise matrix every this many steps; -1 = only at the start of each episode.")
     max_grad_norm: float = _f(0.5, "Clip the global gradient norm to this value (<= 0 disables).")
