@@ -193,10 +193,10 @@ def test_the_kl_adaptive_step_size_shrinks_after_an_overshoot_and_recovers_up_to
     assert adapted_lr_scale(0.9, 0.001, 0.01) == 1.0  # never above the schedule's own lr
 
 
-def _learn_updates(cfg, updates: int, agent=None):
+def _learn_updates(cfg, updates: int):
     collector = VectorEnvCollector("CartPole-v1", {}, cfg.num_envs, seed=0)
     torch.manual_seed(0)
-    agent = agent or make_agent("hybrid", cfg, collector.observation_space, collector.action_space)
+    agent = make_agent("hybrid", cfg, collector.observation_space, collector.action_space)
     logs = [agent.learn(collector.collect(agent.act, cfg.n_steps), 1.0) for _ in range(updates)]
     collector.close()
     return agent, logs
