@@ -205,7 +205,7 @@ if __name__ == "__main__":
         data = json.loads(RECORD.read_text())
         import pymunk
 
-        cpu = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")), platform.processor())
+        cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name")), platform.processor())
         this = record() | {"machine": f"{platform.machine()} {cpu}, numpy {np.__version__}, pymunk {pymunk.version}"}
         data["other_machines"] = data.get("other_machines", []) + [this]
     else:
