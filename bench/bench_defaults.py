@@ -17,6 +17,10 @@ bench/RESULTS.md: a preset that still trains bit-identically reproduces them exa
     python bench/bench_defaults.py --json bench/results/defaults.json            # zoo budgets
     python bench/bench_defaults.py --quick                                        # 1 seed, 1/10 budgets
     python bench/bench_defaults.py --envs Pendulum-v1,MountainCar-v0 --budget MountainCar-v0=200000
+    python bench/bench_defaults.py --agents hybrid --set exploration=gsde --json /tmp/screen.json   # a candidate default
+
+`--set KEY=VALUE` (as `drivesim train --set`) changes the hybrid's defaults for a screen of a
+candidate; the tables then say so, and its runs are kept apart from the defaults' in --json.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from sb3_policy import SB3Policy  # noqa: E402  (bench/ is the script's directory)
+from agents.config import ConfigError, make_config, parse_overrides  # noqa: E402
 
 ZOO_BUDGETS = {  # rl-baselines3-zoo hyperparams/ppo.yml, n_timesteps (LunarLander: its -v2 entries)
     "CartPole-v1": 100_000,
@@ -51,12 +56,12 @@ def _scores(returns: list[float], eval_returns: np.ndarray) -> dict:
             "eval": float(eval_returns.mean()), "eval_std": float(eval_returns.std())}
 
 
-def run_hybrid(env_id: str, seed: int, steps: int, eval_episodes: int) -> dict:
+def run_hybrid(env_id: str, seed: int, steps: int, eval_episodes: int, overrides: dict | None = None) -> dict:
     import agents
     from agents.config import resolve_config, to_dict
     from agents.evaluate import evaluate
 
-    cfg, _ = resolve_config("hybrid", env_id, use_preset=False)
+    cfg, _ = resolve_config("hybrid", env_id, use_preset=False, overrides=overrides or None)
     captured = {}
     t0 = time.perf_counter()
     r = agents.train(env_id, "hybrid", seed=seed, steps=steps, config=cfg, progress=False, tensorboard=False,
@@ -92,9 +97,18 @@ def _job(job: tuple) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    agent, env_id, seed, steps, eval_episodes = job
-    run = run_hybrid if agent == "hybrid" else run_sb3
-    return {"agent": agent, "env": env_id, "seed": seed, "steps": steps} | run(env_id, seed, steps, eval_episodes)
+    agent, env_id, seed, steps, eval_episodes, overrides = job
+    if agent == "hybrid":
+        scores = run_hybrid(env_id, seed, steps, eval_episodes, overrides)
+    else:
+        scores = run_sb3(env_id, seed, steps, eval_episodes)
+    return _run_of(job) | scores
+
+
+def _run_of(job: tuple) -> dict:
+    """What identifies a job's run in --json (its scores aside)."""
+    agent, env_id, seed, steps, _, overrides = job
+    return {"agent": agent, "env": env_id, "seed": seed, "steps": steps} | ({"overrides": overrides} if overrides else {})
 
 
 def _preset_job(job: tuple) -> dict:
@@ -126,11 +140,25 @@ def _ms(values: list[float]) -> str:
     return f"{statistics.mean(values):.1f} ± {statistics.stdev(values):.1f}"
 
 
-def table(results: list[dict], envs: list[str], budgets: dict[str, int]) -> str:
-    lines = ["| env | steps | seeds | hybrid last-10% return | SB3 PPO last-10% return | hybrid eval | SB3 PPO eval | verdict (hybrid >= SB3, both scores) |",
+def _overrides_of(run: dict) -> dict:
+    """The --set changes a hybrid run was screened with ({} for the defaults, and for SB3)."""
+    return run.get("overrides") or {}
+
+
+def _key(run: dict) -> tuple:
+    return run["agent"], run["env"], run["seed"], run["steps"], json.dumps(_overrides_of(run), sort_keys=True)
+
+
+def table(results: list[dict], envs: list[str], budgets: dict[str, int], overrides: dict | None = None) -> str:
+    """The verdict per env: the hybrid's runs with these --set changes ({}: its defaults) against SB3's."""
+    overrides = overrides or {}
+    lines = [f"hybrid with --set {' '.join(f'{k}={v}' for k, v in overrides.items())}:" if overrides else "",
+             "| env | steps | seeds | hybrid last-10% return | SB3 PPO last-10% return | hybrid eval | SB3 PPO eval | verdict (hybrid >= SB3, both scores) |",
              "|---|---|---|---|---|---|---|---|"]
+    if not overrides:
+        lines = lines[1:]
     for env_id in envs:
-        runs = [r for r in results if r["env"] == env_id]
+        runs = [r for r in results if r["env"] == env_id and (r["agent"] != "hybrid" or _overrides_of(r) == overrides)]
         seeds = set.intersection(*({r["seed"] for r in runs if r["agent"] == a} for a in AGENTS))  # both agents ran them
         by = {a: sorted((r for r in runs if r["agent"] == a and r["seed"] in seeds), key=lambda r: r["seed"]) for a in AGENTS}
         if not seeds:
@@ -166,15 +194,23 @@ def main() -> int:
     p.add_argument("--eval-episodes", type=int, default=20)
     p.add_argument("--preset-seeds", type=int, default=3, help="seeds of the presets section (0 skips it)")
     p.add_argument("--jobs", type=int, default=2, help="runs in parallel, one process each")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="screen a candidate default: change the hybrid's defaults (a config key, as drivesim train --set); "
+                        "its runs are kept apart from the defaults' in --json and in the table")
     p.add_argument("--json", type=Path)
     p.add_argument("--table", type=Path, metavar="JSON", help="print the tables of a (possibly partial) --json file and exit")
     p.add_argument("--resume", action="store_true",
                    help="keep the runs already in --json (same agent, env, seed and budget) and run only the missing ones: "
                         "a 1M-step SB3 run takes 20-30 min, and a run's scores do not depend on what ran beside it")
     args = p.parse_args()
+    try:
+        overrides = parse_overrides(args.set)
+        make_config("hybrid", overrides)
+    except ConfigError as e:
+        p.error(f"--set: {e}")
     if args.table:
         data = json.loads(args.table.read_text())
-        print(table(data["results"], list(data["budgets"]), data["budgets"]))
+        print(table(data["results"], list(data["budgets"]), data["budgets"], parse_overrides(data.get("args", {}).get("set"))))
         if data["presets"]:
             print("\n" + preset_table(sorted(data["presets"], key=lambda r: (r["env"], r["seed"]))))
         return 0
@@ -190,7 +226,8 @@ def main() -> int:
     agents_run = [a for a in args.agents.split(",") if a]
     if unknown := set(agents_run) - set(AGENTS):
         p.error(f"--agents: unknown {sorted(unknown)}; choose from {', '.join(AGENTS)}")
-    jobs = [(a, e, s, budgets[e], args.eval_episodes) for s in range(args.seeds) for e in envs for a in agents_run]
+    jobs = [(a, e, s, budgets[e], args.eval_episodes, overrides if a == "hybrid" else {})
+            for s in range(args.seeds) for e in envs for a in agents_run]
     preset_jobs = [(e, s) for e in PRESET_RECORD for s in range(args.preset_seeds)]
     results, presets, other_runs, other_budgets = [], [], [], {}
     if args.resume:
@@ -198,12 +235,12 @@ def main() -> int:
             p.error("--resume needs an existing --json file")
         done = json.loads(args.json.read_text())
         other_budgets = {e: b for e, b in done.get("budgets", {}).items() if e not in budgets}
-        wanted = {j[:4] for j in jobs}
-        results = [r for r in done["results"] if (r["agent"], r["env"], r["seed"], r["steps"]) in wanted]
-        other_runs = [r for r in done["results"] if (r["agent"], r["env"], r["seed"], r["steps"]) not in wanted]  # other envs' runs stay in the file
+        wanted = {_key(_run_of(j)) for j in jobs}
+        results = [r for r in done["results"] if _key(r) in wanted]
+        other_runs = [r for r in done["results"] if _key(r) not in wanted]  # other envs' (and other screens') runs stay in the file
         presets = [r for r in done["presets"] if (r["env"], r["seed"]) in set(preset_jobs)]
-        kept = {(r["agent"], r["env"], r["seed"], r["steps"]) for r in results}
-        jobs = [j for j in jobs if j[:4] not in kept]
+        kept = {_key(r) for r in results}
+        jobs = [j for j in jobs if _key(_run_of(j)) not in kept]
         preset_jobs = [j for j in preset_jobs if j not in {(r["env"], r["seed"]) for r in presets}]
         print(f"--resume: {len(results)} runs and {len(presets)} preset runs kept from {args.json}, {len(jobs)} + {len(preset_jobs)} to run", flush=True)
 
@@ -226,7 +263,7 @@ def main() -> int:
             print(f"preset hybrid-{r['env']} seed {r['seed']}: {r['value']}", flush=True)
     presets.sort(key=lambda r: (r["env"], r["seed"]))
     print(f"\n({time.perf_counter() - t0:.0f} s wall, {args.jobs} jobs)\n")
-    print(table(results + other_runs, envs, budgets))
+    print(table(results + other_runs, envs, budgets, overrides))
     if presets:
         print()
         print(preset_table(presets))
