@@ -238,7 +238,7 @@ def main() -> int:
         wanted = {_key(_run_of(j)) for j in jobs}
         results = [r for r in done["results"] if _key(r) in wanted]
         other_runs = [r for r in done["results"] if _key(r) not in wanted]  # other envs' (and other screens') runs stay in the file
-        presets = [r for r in done["presets"] if (r["env"], r["seed"]) in set(preset_jobs)]
+        presets = list(done["presets"])  # every preset run stays in the file, as the other envs' runs do
         kept = {_key(r) for r in results}
         jobs = [j for j in jobs if _key(_run_of(j)) not in kept]
         preset_jobs = [j for j in preset_jobs if j not in {(r["env"], r["seed"]) for r in presets}]
