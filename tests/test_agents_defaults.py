@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import torch
 
-import agents
 from agents.algorithms import make_agent
 from agents.config import ALGORITHMS, PRESET_DIR, config_class, load_toml, make_config, resolve_config
 from agents.defaults import resolve
@@ -193,8 +192,8 @@ def test_the_kl_adaptive_step_size_shrinks_after_an_overshoot_and_recovers_up_to
     assert adapted_lr_scale(0.9, 0.001, 0.01) == 1.0  # never above the schedule's own lr
 
 
-def _learn_updates(cfg, updates: int):
-    collector = VectorEnvCollector("CartPole-v1", {}, cfg.num_envs, seed=0)
+def _learn_updates(cfg, updates: int, env_id: str = "CartPole-v1"):
+    collector = VectorEnvCollector(env_id, {}, cfg.num_envs, seed=0)
     torch.manual_seed(0)
     agent = make_agent("hybrid", cfg, collector.observation_space, collector.action_space)
     logs = [agent.learn(collector.collect(agent.act, cfg.n_steps), 1.0) for _ in range(updates)]
@@ -216,3 +215,30 @@ def test_with_a_kl_target_the_lr_follows_the_policy_step_and_a_resumed_run_keeps
     # without it (every preset) the lr is the schedule's, and the checkpoint holds what it always held
     plain, logs = _learn_updates(make_config("hybrid", {**shape, "kl_lr_target": 0.0}), 2)
     assert [log["lr"] for log in logs] == [3e-3, 3e-3] and "lr_scale" not in plain.state_dict()
+
+
+WHITE_NOISE = {"exploration": "gaussian", "log_std_init": 0.0, "sde_sample_freq": -1}  # the hybrid's defaults before gSDE
+
+
+def test_the_hybrid_explores_with_gsde_on_continuous_actions_only():
+    """Its exploration defaults (gSDE, log_std_init -1, W redrawn every 32 steps) reach a Box action
+    space only: on a Discrete one a run is the same, bit for bit, as with the white-noise settings."""
+    shape = {"num_envs": 2, "n_steps": 64, "batch_size": 64}
+    gsde, _ = _learn_updates(make_config("hybrid", shape), 2)
+    white, _ = _learn_updates(make_config("hybrid", shape | WHITE_NOISE), 2)
+    assert all(torch.equal(p, q) for p, q in zip(gsde.actor.state_dict().values(), white.actor.state_dict().values()))
+
+    agent, logs = _learn_updates(make_config("hybrid", shape), 1, "Pendulum-v1")
+    assert agent.actor.gsde and tuple(agent.actor.log_std.shape) == (64, 1)
+    assert float(agent.actor.log_std.detach().mean()) == pytest.approx(-1.0, abs=0.05)  # one update from its start
+    obs = np.zeros((2, 3), np.float32)
+    agent.act(obs, np.array([True, True]))  # an episode start draws W
+    drawn = agent._noise.clone()
+    for _ in range(31):  # W is held for 32 steps ...
+        agent.act(obs, np.array([False, False]))
+    assert torch.equal(agent._noise, drawn)
+    agent.act(obs, np.array([False, False]))  # ... then redrawn
+    assert not torch.equal(agent._noise[0], drawn[0]) and not torch.equal(agent._noise[1], drawn[1])
+    held = agent._noise.clone()
+    agent.act(obs, np.array([True, False]))  # an episode start redraws its env's W only
+    assert not torch.equal(agent._noise[0], held[0]) and torch.equal(agent._noise[1], held[1])

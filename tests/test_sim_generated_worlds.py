@@ -39,7 +39,6 @@ import drivesim  # noqa: E402,F401  (registers the envs)
 from drivesim._batch import FAST_PATH_AVAILABLE, pack_geometry  # noqa: E402
 from drivesim.polyline import _simplify_closed_loop, simplify_closed  # noqa: E402
 from drivesim.tracks import Track, TrackError, generate_track, list_tracks, load_track  # noqa: E402
-from drivesim.world import World  # noqa: E402
 
 RECORD = Path(__file__).parent / "data" / "generated_worlds.json"
 #: generated tracks whose worlds are recorded: the first seeds, the 20 held-out tracks of the
