@@ -12,7 +12,10 @@ relies on, so a change of the defaults never changes what a preset does
 
 The defaults are one set for discrete and continuous control alike: measured on the
 standard Gymnasium envs of bench/bench_defaults.py (bench/RESULTS.md, "Defaults"), no
-default had to depend on the action space or on what else the env declares.
+default had to depend on the action space or on what else the env declares. The exploration
+keys (`exploration`, `log_std_init`, `sde_sample_freq`) only act on continuous actions: a
+discrete policy has no noise to shape, so one set serves both (the hybrid's gSDE default and
+a Discrete env's runs, which it leaves bit for bit the same).
 """
 
 from __future__ import annotations
