@@ -61,7 +61,7 @@ def run_hybrid(env_id: str, seed: int, steps: int, eval_episodes: int, overrides
     from agents.config import resolve_config, to_dict
     from agents.evaluate import evaluate
 
-    cfg, _ = resolve_config("hybrid", env_id, use_preset=False, overrides=overrides or None)
+    cfg, _ = resolve_config("hybrid", env_id, use_preset=False, overrides=overrides)
     captured = {}
     t0 = time.perf_counter()
     r = agents.train(env_id, "hybrid", seed=seed, steps=steps, config=cfg, progress=False, tensorboard=False,
@@ -152,11 +152,9 @@ def _key(run: dict) -> tuple:
 def table(results: list[dict], envs: list[str], budgets: dict[str, int], overrides: dict | None = None) -> str:
     """The verdict per env: the hybrid's runs with these --set changes ({}: its defaults) against SB3's."""
     overrides = overrides or {}
-    lines = [f"hybrid with --set {' '.join(f'{k}={v}' for k, v in overrides.items())}:" if overrides else "",
-             "| env | steps | seeds | hybrid last-10% return | SB3 PPO last-10% return | hybrid eval | SB3 PPO eval | verdict (hybrid >= SB3, both scores) |",
-             "|---|---|---|---|---|---|---|---|"]
-    if not overrides:
-        lines = lines[1:]
+    lines = [f"hybrid with --set {' '.join(f'{k}={v}' for k, v in overrides.items())}:"] if overrides else []
+    lines += ["| env | steps | seeds | hybrid last-10% return | SB3 PPO last-10% return | hybrid eval | SB3 PPO eval | verdict (hybrid >= SB3, both scores) |",
+              "|---|---|---|---|---|---|---|---|"]
     for env_id in envs:
         runs = [r for r in results if r["env"] == env_id and (r["agent"] != "hybrid" or _overrides_of(r) == overrides)]
         seeds = set.intersection(*({r["seed"] for r in runs if r["agent"] == a} for a in AGENTS))  # both agents ran them

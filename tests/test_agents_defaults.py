@@ -228,7 +228,7 @@ def test_the_hybrid_explores_with_gsde_on_continuous_actions_only():
     white, _ = _learn_updates(make_config("hybrid", shape | WHITE_NOISE), 2)
     assert all(torch.equal(p, q) for p, q in zip(gsde.actor.state_dict().values(), white.actor.state_dict().values()))
 
-    agent, logs = _learn_updates(make_config("hybrid", shape), 1, "Pendulum-v1")
+    agent, _ = _learn_updates(make_config("hybrid", shape), 1, "Pendulum-v1")
     assert agent.actor.gsde and tuple(agent.actor.log_std.shape) == (64, 1)
     assert float(agent.actor.log_std.detach().mean()) == pytest.approx(-1.0, abs=0.05)  # one update from its start
     obs = np.zeros((2, 3), np.float32)
