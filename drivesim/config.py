@@ -14,6 +14,9 @@ config is frozen; ``dataclasses.replace(cfg, friction=0.7)`` gives a new, valida
 What the config does *not* check: whether a track file is valid and whether obstacles and
 the start pose fit on the track; :func:`drivesim.world.resolve_track` does (the same error
 type, with ``key`` ``"track"``, ``"obstacles"`` or ``"start"``).
+
+Why this module is long: it is the one schema of every setting, each field with its check and
+its documentation beside it; split, a setting's rules would live apart from its declaration.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .tracks import Obstacle, Track, TrackError, parse_start
+from .tracks import GENERATORS, Obstacle, Track, TrackError, parse_start
 
 __all__ = ["EnvConfig", "EnvConfigError", "UnknownSettingError", "markdown_table", "OBSERVATION_SETTINGS",
            "observation_settings"]
@@ -164,14 +167,16 @@ class Custom:
 
 def _check_track(key: str, v: Any) -> Any:
     if not (v is None or isinstance(v, (str, os.PathLike, Track))):
-        raise EnvConfigError(key, v, "must be a built-in name, a path to a .toml file, a Track, or 'random:SEED'")
-    if isinstance(v, str) and v.startswith("random:"):
+        raise EnvConfigError(key, v, "must be a built-in name, a path to a .toml file, a Track, 'random:SEED' or "
+                             "'switchback:SEED'")
+    kind = v.split(":", 1)[0] if isinstance(v, str) and ":" in v else None
+    if kind in GENERATORS:
         try:
-            seed = int(v[len("random:"):])
+            seed = int(v[len(kind) + 1:])
         except ValueError:
             seed = -1
         if not 0 <= seed < MAX_SEED:
-            raise EnvConfigError(key, v, f"must be 'random:SEED' with an integer SEED, 0 <= SEED < 2**63")
+            raise EnvConfigError(key, v, f"must be '{kind}:SEED' with an integer SEED, 0 <= SEED < 2**63")
     return v
 
 
@@ -241,6 +246,28 @@ def _check_seed_range(key: str, v: Any) -> tuple[int, int]:
     return int(v[0]), int(v[1])
 
 
+def _check_generator(key: str, v: Any) -> tuple[tuple[str, float], ...]:
+    """A generator's name, or a table of weights: ``((name, weight), ...)`` with positive weights."""
+    if isinstance(v, str):
+        v = {v: 1.0}
+    if isinstance(v, (tuple, list)) and all(isinstance(p, (tuple, list)) and len(p) == 2 for p in v):
+        v = dict(v)  # the normalised form given back
+    if not isinstance(v, Mapping) or not v:
+        raise EnvConfigError(key, v, f"must be a generator's name ({', '.join(map(repr, GENERATORS))}) or a table of "
+                             "weights such as {random = 3, switchback = 1}")
+    out = []
+    for name, weight in v.items():
+        if name not in GENERATORS:
+            raise EnvConfigError(key, v, f"unknown generator {name!r} (known: {', '.join(map(repr, GENERATORS))})")
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not math.isfinite(weight) or weight < 0:
+            raise EnvConfigError(key, v, f"the weight of {name!r} must be a finite number >= 0, got {weight!r}")
+        if weight > 0:
+            out.append((name, float(weight)))
+    if not out:
+        raise EnvConfigError(key, v, "needs at least one generator with a weight above 0")
+    return tuple(sorted(out, key=lambda p: GENERATORS.index(p[0])))
+
+
 #: generator seeds are numpy int64s
 MAX_SEED = 2**63
 #: the largest tyre grip multiplier (racing slicks are about 1.7 on dry asphalt)
@@ -263,9 +290,10 @@ class EnvConfig:
     """
 
     track: Any = setting("oval",
-                         Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"` (0 <= SEED < 2**63)"),
-                         "built-in track name, path to a `.toml` track file, a `drivesim.tracks.Track`, or "
-                         "`\"random:SEED\"`; not accepted by `RandomTrack-v0` (which draws one at every reset)")
+                         Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"` or `\"switchback:SEED\"` (0 <= SEED < 2**63)"),
+                         "built-in track name, path to a `.toml` track file, a `drivesim.tracks.Track`, or a "
+                         "generated one: `\"random:SEED\"` (star-shaped) or `\"switchback:SEED\"` (hairpins in a "
+                         "row); not accepted by `RandomTrack-v0` (which draws one at every reset)")
     obstacles: Any = setting(None, Custom(_check_obstacles, "list of tables"),
                              "extra box obstacles, in the track-file format (`x, y` or `s, offset`; "
                              "`length, width, angle`); each must stand on the track and leave 2 m beside it")
@@ -334,6 +362,11 @@ class EnvConfig:
                                "`\"track\"` (the whole track) or `\"chase\"` (follows the car, heading up)")
     track_seed_range: Any = setting((0, 1_000_000), Custom(_check_seed_range, "`(low, high)` integers, 0 <= low < high <= 2**63"),
                                     "`RandomTrack-v0` only: generator seeds are drawn from `[low, high)`")
+    track_generator: Any = setting(
+        "random", Custom(_check_generator, "`\"random\"`, `\"switchback\"` or a table of weights"),
+        "`RandomTrack-v0` only: what draws each track: `\"random\"` (star-shaped, `generate_track`), "
+        "`\"switchback\"` (hairpins in a row, `drivesim.switchback`), or a table of weights such as "
+        "`{random = 3, switchback = 1}` (one generator drawn per reset, then its seed)")
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -40,7 +40,7 @@ from .progress import Progress
 from .randomize import track_key
 from .route import ROUTE_DIMS, RoutePreview
 from .sensors import HIT_CAR, RaySensor
-from .tracks import Track, generate_track
+from .tracks import Track, generator
 from .traffic import parse_traffic
 from .world import CONTACT_KINDS, WALL_RADIUS, World, resolve_track, resolve_traffic
 
@@ -274,9 +274,7 @@ class DriveEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         if self.random_track:
-            lo, hi = self.config.track_seed_range
-            self.track_seed = int(self.np_random.integers(lo, hi))
-            self._build_world(resolve_track(self.config, generate_track(self.track_seed)))
+            self._build_world(resolve_track(self.config, self._generate_track()))
         x, y, h = self._place_cars()
         start = self.track.start_pose
         self._draw_episode_settings()
@@ -627,7 +625,9 @@ class RandomTrackEnv(DriveEnv):
     """``drivesim/RandomTrack-v0``: :class:`DriveEnv` on a newly generated track at every
     reset, from a generator seed drawn from ``self.np_random`` in ``track_seed_range``
     (default ``[0, 1_000_000)``; held-out evaluation uses ``Track-v0`` with
-    ``track="random:SEED"`` and SEED >= 1_000_000). The current seed is ``env.track_seed``.
+    ``track="random:SEED"`` and SEED >= 1_000_000). The current seed is ``env.track_seed``, and
+    ``env.track.name`` (``"random:SEED"`` or ``"switchback:SEED"``) says which generator
+    (``track_generator``) drew it.
     """
 
     random_track = True
@@ -644,5 +644,18 @@ class RandomTrackEnv(DriveEnv):
         self.check_settings(kwargs)
         super().__init__(**kwargs)
         self.track_seed = None
+        lo, _ = self.config.track_seed_range
+        first = generator(self.config.track_generator[0][0])
+        self._build_world(resolve_track(self.config, first(lo)))  # a world to stand on before the first reset
+
+    def _generate_track(self) -> Track:
+        """This reset's track: a generator (drawn only when ``track_generator`` mixes several, so
+        that one generator alone draws the seeds it always has), then its seed."""
+        kinds = self.config.track_generator
+        kind = kinds[0][0]
+        if len(kinds) > 1:
+            weights = np.array([w for _, w in kinds])
+            kind = kinds[int(self.np_random.choice(len(kinds), p=weights / weights.sum()))][0]
         lo, hi = self.config.track_seed_range
-        self._build_world(resolve_track(self.config, generate_track(lo)))  # a world to stand on before the first reset
+        self.track_seed = int(self.np_random.integers(lo, hi))
+        return generator(kind)(self.track_seed)

@@ -82,11 +82,11 @@ def check_env_kwargs(env_id: str, kwargs: Mapping[str, Any]) -> EnvConfig:
 def fixed_track_env(env_id: str, env_kwargs: Mapping[str, Any], track: Any) -> tuple[str, dict[str, Any]]:
     """The env id and settings that drive ``track`` with ``env_id``'s settings: a random-track env
     (e.g. a checkpoint's training env) becomes ``drivesim/Track-v0`` (keeping a module prefix),
-    its ``track_seed_range`` dropped; every other setting is kept."""
+    its ``track_seed_range`` and ``track_generator`` dropped; every other setting is kept."""
     cls = env_class(env_id)
     if cls is None:
         raise ValueError(f"{env_id!r} is not a drivesim env: only drivesim envs drive a given track")
-    kwargs = {k: v for k, v in env_kwargs.items() if k != "track_seed_range"}
+    kwargs = {k: v for k, v in env_kwargs.items() if k not in ("track_seed_range", "track_generator")}
     kwargs["track"] = track
     if cls.random_track:
         prefix, _, _ = env_id.rpartition(":")

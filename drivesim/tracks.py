@@ -66,6 +66,8 @@ __all__ = [
     "load_track",
     "list_tracks",
     "generate_track",
+    "generator",
+    "GENERATORS",
     "parse_obstacles",
     "parse_start",
     "check_start",
@@ -471,20 +473,22 @@ def list_tracks() -> list[str]:
 
 
 def load_track(name_or_path: "str | os.PathLike[str] | Track") -> Track:
-    """Load a built-in track by name, a track file by path, or ``"random:SEED"``.
+    """Load a built-in track by name, a track file by path, or a generated one: ``"random:SEED"``
+    (:func:`generate_track`) or ``"switchback:SEED"`` (:mod:`drivesim.switchback`).
 
     Raises :class:`TrackError` for an unknown name, a missing file or an invalid file.
     """
     if isinstance(name_or_path, Track):
         return name_or_path
     spec = os.fspath(name_or_path)
-    if spec.startswith("random:"):
+    kind = spec.split(":", 1)[0]
+    if kind in GENERATORS and ":" in spec:
         seed_text = spec.split(":", 1)[1]
         try:
             seed = int(seed_text)
         except ValueError:
-            raise TrackError(f"{spec}: track: the seed after 'random:' must be an integer, got {seed_text!r}") from None
-        return generate_track(seed)
+            raise TrackError(f"{spec}: track: the seed after '{kind}:' must be an integer, got {seed_text!r}") from None
+        return generator(kind)(seed)
     path = Path(spec)
     if path.suffix != ".toml" and os.sep not in spec and "/" not in spec:
         builtin = TRACK_DIR / f"{spec}.toml"
@@ -536,7 +540,23 @@ def _load_file(path: Path) -> Track:
 
 
 # ----------------------------------------------------------------------------------------
-# generator
+# generators
+
+#: the track generators by name: ``"NAME:SEED"`` loads one, and ``RandomTrack-v0``'s
+#: ``track_generator`` draws from them
+GENERATORS = ("random", "switchback")
+
+
+def generator(kind: str):
+    """The function ``seed -> Track`` of the generator named ``kind`` (one of :data:`GENERATORS`)."""
+    if kind == "random":
+        return generate_track
+    if kind == "switchback":
+        from .switchback import generate_switchback_track  # it builds on this module
+
+        return generate_switchback_track
+    raise ValueError(f"unknown track generator {kind!r} (known: {', '.join(GENERATORS)})")
+
 
 
 @lru_cache(maxsize=256)
