@@ -20,6 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import drivesim  # noqa: E402
 from drivesim.evaluation import TEST_SEED_START, heldout_tracks, parallel_lap_trials, randomized_settings, summary  # noqa: E402
+from drivesim.tracks import GENERATORS  # noqa: E402
 
 
 def parse_randomize(text: str) -> Any:
@@ -27,11 +28,13 @@ def parse_randomize(text: str) -> Any:
     return json.loads(text) if text.lstrip().startswith("{") else text
 
 
-def reference_trials(randomize: Any, count: int, workers: int = 1, env_kwargs: dict | None = None) -> list:
-    """The reference driver's lap trials on the first ``count`` test tracks with ``randomize=``
-    (``"none"``: plain) on top of ``env_kwargs``, over ``workers`` processes."""
+def reference_trials(randomize: Any, count: int, workers: int = 1, env_kwargs: dict | None = None,
+                     generator: str = "random") -> list:
+    """The reference driver's lap trials on the first ``count`` test tracks of ``generator``
+    with ``randomize=`` (``"none"``: plain) on top of ``env_kwargs``, over ``workers`` processes."""
     world = randomized_settings(dict(env_kwargs or {}), randomize)
-    return parallel_lap_trials(drivesim.ReferenceDriver, heldout_tracks(count, TEST_SEED_START), workers, **world)
+    return parallel_lap_trials(drivesim.ReferenceDriver, heldout_tracks(count, TEST_SEED_START, generator), workers,
+                               **world)
 
 
 def main() -> None:
@@ -39,9 +42,11 @@ def main() -> None:
     parser.add_argument("--randomize", default="full", help="a preset name or a JSON table")
     parser.add_argument("--tracks", type=int, default=100)
     parser.add_argument("--workers", type=int, default=1, help="processes (the results do not depend on it)")
+    parser.add_argument("--generator", default="random", choices=GENERATORS, help="which generator's test tracks")
+    parser.add_argument("--env-kwargs", default="{}", help="JSON: settings of the world (e.g. max_steps)")
     args = parser.parse_args()
     spec = parse_randomize(args.randomize)
-    results = reference_trials(spec, args.tracks, args.workers)
+    results = reference_trials(spec, args.tracks, args.workers, json.loads(args.env_kwargs), args.generator)
     for r in results:
         if not r.completed:
             print(f"not clean: {r.track} collisions={r.collisions} lap_progress={r.lap_progress:.2f} steps={r.steps} "

@@ -11,7 +11,8 @@ trained on nor used to pick a checkpoint), episode seed 0, so every driver meets
 ``randomize=`` draws on each track (:mod:`drivesim.randomize`). The plain world is
 ``--env-kwargs`` (default: the default settings); the randomised world adds
 ``randomize=--randomize`` (default ``"full"``). The reference driver's trials are
-``bench/randomized_reference.py``'s. Printed per world: clean laps, mean lap time, the mean of
+``bench/randomized_reference.py``'s. ``--generator switchback`` judges on switchback circuits
+(:mod:`drivesim.switchback`, hairpins in a row) instead of the star-shaped test tracks. Printed per world: clean laps, mean lap time, the mean of
 lap time / the reference's on the tracks both lapped, collisions; the targets (randomised
 >= 95 % clean laps; plain 100 % at <= 1.0x the reference; hybrid >= SB3 on the randomised
 world); and the randomised world by condition. ``--workers`` processes (the results do not
@@ -38,6 +39,7 @@ from randomized_reference import parse_randomize, reference_trials  # noqa: E402
 from drivesim.conditions import breakdown, breakdown_table  # noqa: E402
 from drivesim.evaluation import (TEST_SEED_START, heldout_tracks, nan_to_none, parallel_lap_trials,  # noqa: E402
                                  randomized_settings, relative_lap_times, summary)
+from drivesim.tracks import GENERATORS  # noqa: E402
 
 
 class CheckpointDriver:
@@ -153,6 +155,8 @@ def main() -> None:
     ap.add_argument("--tracks", type=int, default=100)
     ap.add_argument("--randomize", default="full", help="the randomised world: a preset name or a JSON table")
     ap.add_argument("--env-kwargs", default="{}", help="JSON: settings of both worlds (e.g. the observation's)")
+    ap.add_argument("--generator", default="random", choices=GENERATORS,
+                    help="which generator's test tracks: 'random' (star-shaped, the targets') or 'switchback'")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
@@ -171,11 +175,11 @@ def main() -> None:
         drivers["sb3-ppo"] = train_sb3(args.train_sb3, args.sb3_seed, json.loads(args.sb3_env_kwargs), args.sb3_out)
     elif args.sb3:
         drivers["sb3-ppo"] = SB3Driver(args.sb3, args.sb3_vecnormalize)
-    tracks = heldout_tracks(args.tracks, TEST_SEED_START)
+    tracks = heldout_tracks(args.tracks, TEST_SEED_START, args.generator)
     results: dict[str, Any] = {"command": " ".join(sys.argv), "tracks": [tracks[0], tracks[-1]]}
     for world, randomize in (("plain", "none"), ("randomized", spec)):
         t = time.perf_counter()
-        reference = reference_trials(randomize, args.tracks, args.workers, base)
+        reference = reference_trials(randomize, args.tracks, args.workers, base, args.generator)
         trials = {name: parallel_lap_trials(d, tracks, args.workers, **randomized_settings(base, randomize))
                   for name, d in drivers.items()}
         rows = [judge("reference driver", reference, reference)] + [judge(n, tr, reference) for n, tr in trials.items()]

@@ -30,6 +30,7 @@ import numpy as np
 
 from .conditions import breakdown, breakdown_table, episode_conditions
 from .registration import fixed_track_env, is_drivesim_env
+from .tracks import GENERATORS
 
 Policy = Callable[[np.ndarray], Any]
 DriverFactory = Callable[[gym.Env], Policy]
@@ -54,11 +55,14 @@ def randomized_settings(env_kwargs: dict[str, Any], randomize: Any) -> dict[str,
     return settings
 
 
-def heldout_tracks(count: int, start: int = HELDOUT_SEED_START) -> list[str]:
-    """``count`` generated tracks that ``RandomTrack-v0`` (default seed range) never trains on."""
+def heldout_tracks(count: int, start: int = HELDOUT_SEED_START, generator: str = "random") -> list[str]:
+    """``count`` generated tracks that ``RandomTrack-v0`` (default seed range) never trains on,
+    from ``generator`` (``"random"``: star-shaped; ``"switchback"``: hairpins in a row)."""
     if count < 1:
         raise ValueError(f"count={count!r}: need at least one held-out track")
-    return [f"random:{start + i}" for i in range(count)]
+    if generator not in GENERATORS:
+        raise ValueError(f"generator={generator!r}: unknown (known: {', '.join(GENERATORS)})")
+    return [f"{generator}:{start + i}" for i in range(count)]
 
 
 @dataclass

@@ -17,6 +17,9 @@ def test_heldout_tracks_lie_outside_the_training_range():
     assert all(not (low <= s < high) for s in seeds)
     with pytest.raises(ValueError, match="count"):
         heldout_tracks(0)
+    assert heldout_tracks(2, generator="switchback") == [f"switchback:{HELDOUT_SEED_START + i}" for i in range(2)]
+    with pytest.raises(ValueError, match="generator='spiral': unknown"):
+        heldout_tracks(2, generator="spiral")
 
 
 def test_reference_driver_completes_clean_laps_and_standing_still_does_not():
