@@ -19,8 +19,11 @@ before the actor moves (``critic_warmup``, agents/config.py) when RL follows, so
 policy updates are not driven by an untrained critic's advantages.
 
 This module is env-agnostic: the expert is any ``expert(obs, episode_start) -> actions``
-(``(num_envs, *action_shape)``) that reads what it needs itself; drivesim's command line wires
-its reference driver in (``drivesim train --imitate STEPS``).
+(``(num_envs, *action_shape)``) that reads what it needs itself, or ``None`` when the envs label
+their own observations in ``info["expert_action"]`` (at reset and at every step), which lets
+an expert that reads the env's state run in the env's worker processes. drivesim's command
+line wires its reference driver in (``drivesim train --imitate STEPS``; with
+``--imitate-workers``, as ``drivesim.driver.ExpertLabels`` in each worker).
 """
 
 from __future__ import annotations
@@ -36,6 +39,16 @@ import torch
 from .config import ConfigError
 
 Expert = Callable[[np.ndarray, np.ndarray], np.ndarray]
+#: where envs that label their own observations put the label (``expert=None``)
+EXPERT_KEY = "expert_action"
+
+
+def _info_labels(info: dict) -> np.ndarray:
+    labels, given = info.get(EXPERT_KEY), info.get("_" + EXPERT_KEY)
+    if labels is None or (given is not None and not np.all(given)):
+        raise ValueError(f"imitate(expert=None): every sub-env must give info[{EXPERT_KEY!r}] at reset and at every "
+                         "step (wrap the env so that it labels its observations, e.g. drivesim.driver.ExpertLabels)")
+    return np.asarray(labels)
 
 
 @dataclass
@@ -91,11 +104,12 @@ def _policy_loss(actor, obs_n: torch.Tensor, target: torch.Tensor) -> torch.Tens
     return ((d.mean - target) ** 2).sum(-1).mean()
 
 
-def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert, cfg: ImitationConfig, seed: int = 0,
+def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: ImitationConfig, seed: int = 0,
             report: Callable[[RoundStats], None] | None = None) -> list[RoundStats]:
     """Fit ``agent``'s actor (and observation normaliser) to ``expert`` by DAgger on ``envs``
-    (a SAME_STEP-autoreset vector env of the agent's spaces); returns one RoundStats per round,
-    also passed to ``report`` as each round ends."""
+    (a SAME_STEP-autoreset vector env of the agent's spaces; ``expert=None``: the envs' own
+    ``info["expert_action"]``); returns one RoundStats per round, also passed to ``report`` as
+    each round ends."""
     cfg.validate()
     n = envs.num_envs
     per_round = max(1, cfg.steps // cfg.rounds // n)  # policy steps of each sub-env per round
@@ -105,7 +119,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert, cfg: ImitationCon
     discrete = agent.discrete
     obs_chunks: list[np.ndarray] = []
     label_chunks: list[np.ndarray] = []
-    obs, _ = envs.reset(seed=seed)
+    obs, info = envs.reset(seed=seed)
     episode_start = np.ones(n, bool)
     out: list[RoundStats] = []
     for i in range(cfg.rounds):
@@ -115,7 +129,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert, cfg: ImitationCon
         label_buf = None
         episodes = terminated = 0
         for t in range(per_round):
-            labels = np.asarray(expert(obs, episode_start))
+            labels = np.asarray(expert(obs, episode_start)) if expert is not None else _info_labels(info)
             if label_buf is None:
                 label_buf = np.zeros((per_round, *labels.shape), labels.dtype)
             obs_buf[t], label_buf[t] = obs, labels
@@ -124,7 +138,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert, cfg: ImitationCon
                 student = agent.deterministic(obs)
                 use_expert = (rng.random(n) < beta).reshape((n,) + (1,) * (labels.ndim - 1))
                 actions = np.where(use_expert, labels, student)
-            obs, _, term, trunc, _ = envs.step(actions)
+            obs, _, term, trunc, info = envs.step(actions)
             episode_start = term | trunc
             episodes += int(episode_start.sum())
             terminated += int(term.sum())

@@ -16,13 +16,18 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 
 from .car import G
 from .polyline import vertex_curvature
 from .tracks import Track
 
-__all__ = ["ReferenceDriver"]
+__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY"]
+
+#: the info key under which :class:`ExpertLabels` gives the reference driver's action (the one
+#: ``agents.imitation`` reads; the simulator imports nothing from agents, so it is spelled twice)
+EXPERT_KEY = "expert_action"
 
 
 class ReferenceDriver:
@@ -212,6 +217,31 @@ class ReferenceDriver:
             follow = force / p.max_drive_force if a >= 0 else (force / p.max_brake_force if v > 0.5 else 0.0)
             throttle = max(-1.0, min(throttle, follow))
         return np.array([steer, throttle], dtype=np.float32)
+
+
+class ExpertLabels(gym.Wrapper):
+    """``info["expert_action"]``: the reference driver's action for the observation just
+    returned, at reset and at every step that does not end the episode. The labels of DAgger
+    (``agents.imitation``) computed in the env's own process, so that a vector env of worker
+    processes (``gymnasium.vector.AsyncVectorEnv``) labels its sub-envs in parallel. The driver
+    is called exactly where an in-process expert would be: once per observation, reset with
+    each episode, so the labels are the same."""
+
+    def __init__(self, env: gym.Env, **driver_kwargs):
+        super().__init__(env)
+        self.driver = ReferenceDriver(env, **driver_kwargs)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self.driver.reset()
+        info[EXPERT_KEY] = self.driver(obs)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if not (terminated or truncated):  # the episode's last observation is never labelled
+            info[EXPERT_KEY] = self.driver(obs)
+        return obs, reward, terminated, truncated, info
 
 
 class _TrafficPlanner:

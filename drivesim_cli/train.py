@@ -80,7 +80,8 @@ def add_train_parser(sub) -> None:
     p.add_argument("--imitate", type=int, default=0, metavar="STEPS",
                    help="drivesim envs: before RL, fit the actor to the reference driver by DAgger (agents/imitation.py) "
                         "over STEPS labelled env steps, the reference driver reading the true track, grip and traffic "
-                        "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N")
+                        "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N. "
+                        "With --set vectorization=async each sub-env runs, and is labelled, in its own process")
     p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
@@ -181,27 +182,39 @@ IMITABLE = ("drivesim/Track-v0", "drivesim/RandomTrack-v0")
 def _imitation_state(args, cfg, env_kwargs: dict, start):
     """--imitate: the RunState of a fresh run whose actor (and observation normaliser) DAgger
     fitted to the reference driver, on the run's own envs and seed (from --init-from's agent if given)."""
+    import functools
+
+    import gymnasium as gym
     import numpy as np
 
     import drivesim
     from agents.algorithms import make_agent
     from agents.imitation import ImitationConfig, imitate
     from agents.rollout import make_vector_env
-    from agents.train import RunState, seed_everything, write_run_checkpoint
+    import torch
+
+    from agents.train import RunState, seed_everything, usable_threads, write_run_checkpoint
 
     seed_everything(args.seed)
-    envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
+    torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
+    if cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
+        envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs)] * cfg.num_envs,
+                                         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+    else:
+        envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
     try:
         obs_space, act_space = envs.single_observation_space, envs.single_action_space
         agent = make_agent(args.algo, cfg, obs_space, act_space)
         if start is not None:
             agent.load_state_dict(start[0].agent)
-        drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
+        expert = None
+        if cfg.vectorization != "async":
+            drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
 
-        def expert(obs, episode_start):
-            for i in np.flatnonzero(episode_start):
-                drivers[i].reset()
-            return np.stack([d() for d in drivers]).astype(np.float32)
+            def expert(obs, episode_start):
+                for i in np.flatnonzero(episode_start):
+                    drivers[i].reset()
+                return np.stack([d() for d in drivers]).astype(np.float32)
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -230,6 +243,15 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
                          {**state.counters(), "imitation_steps": steps}, {"imitation": "dagger"})
     echo(f"imitation: {steps:,} labelled steps in {seconds:.0f} s (its driver: {out / 'imitation.pt'}); RL follows")
     return state, cfg, None
+
+
+def _labelled_env(env_id: str, env_kwargs: dict):
+    """A worker's env for --imitate with async vectorization: it gives the reference driver's
+    action in info, as DAgger's label (drivesim.driver.ExpertLabels)."""
+    from agents.rollout import make_env
+    from drivesim.driver import ExpertLabels
+
+    return ExpertLabels(make_env(env_id, env_kwargs))
 
 
 def _echo(args):

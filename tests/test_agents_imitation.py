@@ -125,3 +125,30 @@ def test_drivesim_train_imitate_refuses_what_it_cannot_do(tmp_path, capsys, argv
 
     code, _, err = run(capsys, "train", "--algo", "hybrid", "--steps", "64", "--out", str(tmp_path / "x"), *argv)
     assert code == 2 and message in err, err
+
+
+def test_imitation_in_worker_processes_fits_the_same_student(tmp_path, capsys):
+    """`--set vectorization=async`: each sub-env runs in its own process and labels its own
+    observations (drivesim.driver.ExpertLabels); the labels, so the student, are the ones the
+    in-process expert gives."""
+    from cli_run import TINY, run
+
+    students = {}
+    for kind in ("sync", "async"):
+        out = tmp_path / kind
+        code, _, err = run(capsys, "train", "--env", "drivesim/RandomTrack-v0", "--algo", "hybrid", "--steps", "64",
+                           "--out", str(out), "--env-kwargs", '{"randomize": "full", "ray_hit_info": true, "max_steps": 200}',
+                           "--imitate", "1200", "--imitate-rounds", "2", *TINY, "--set", f"vectorization={kind}")
+        assert code == 0, err
+        students[kind] = agents.load_checkpoint(out / "imitation.pt")["agent"]
+    sync, async_ = students["sync"]["actor"], students["async"]["actor"]
+    assert sync.keys() == async_.keys() and all(torch.equal(v, async_[k]) for k, v in sync.items())
+
+
+def test_imitation_without_an_expert_needs_labelled_envs():
+    envs = make_vector_env("CartPole-v1", None, 2, "sync")
+    agent = make_agent("hybrid", make_config("hybrid", {"num_envs": 2}), envs.single_observation_space,
+                       envs.single_action_space)
+    with pytest.raises(ValueError, match="info\\['expert_action'\\]"):
+        imitate(agent, envs, None, ImitationConfig(steps=100, rounds=1), seed=0)
+    envs.close()
