@@ -327,6 +327,10 @@ class EnvConfig:
                          "field of view of the rays, degrees, centred on the heading (360 = all round)")
     ray_range: float = setting(50.0, Real(0.0, 1000.0, lo_open=True),
                                "ray length, metres (the normalising constant of the ray readings)")
+    ray_layout: str = setting("uniform", Choice(("uniform", "forward")),
+                              "`\"uniform\"` (rays evenly spread over `fov`) or `\"forward\"` (packed ahead, 0.35 of "
+                              "the even spacing there and 2.3 times it at the edges: a small box far ahead falls "
+                              "between evenly spread rays)")
     max_steps: int = setting(2000, Integer(1, 10_000_000), "truncation after this many policy steps")
     physics_hz: float = setting(60.0, Real(10.0, 1000.0),
                                 "physics rate (sub-steps per second); a whole multiple of `policy_hz`")
@@ -400,7 +404,8 @@ class EnvConfig:
 
 #: the settings of the car's sensors, which shape the observation and change nothing in the world:
 #: a policy trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
-OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "num_rays", "fov", "ray_range")
+OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "num_rays", "fov", "ray_range",
+                        "ray_layout")
 
 
 def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:

@@ -195,7 +195,7 @@ class DriveEnv(gym.Env):
         fr = cfg.friction
         self.car = Car(self.space, self.car_params, friction=fr if not isinstance(fr, tuple) else fr[1], group=1)
         self.sensor = RaySensor(self.ray_space.space, cfg.num_rays, cfg.fov, cfg.ray_range, group=1,
-                                nearest_space=self.space)
+                                nearest_space=self.space, layout=cfg.ray_layout)
         self.progress = Progress(self.track)
         self.route = RoutePreview(self.track) if cfg.observe_route else None
         cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)

@@ -108,7 +108,7 @@ class MultiCarEnv(ParallelEnv):
         self.fleet = Fleet(world.space, track, mine + traffic, p, fr if not isinstance(fr, tuple) else fr[1],
                            controlled=[True] * n + [False] * len(traffic))
         self.sensors = [RaySensor(world.ray_space.space, cfg.num_rays, cfg.fov, cfg.ray_range,
-                                  nearest_space=world.space) for _ in range(n)]
+                                  nearest_space=world.space, layout=cfg.ray_layout) for _ in range(n)]
         self.progress = [Progress(track) for _ in range(n)]
         self._clear_max = min(cfg.ray_range, track.width + 5.0)
         self._reward_per_m = cfg.progress_reward / track.length

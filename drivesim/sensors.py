@@ -31,12 +31,40 @@ ALL_CATEGORIES = 0xFFFFFFFF
 HIT_NOTHING, HIT_WALL, HIT_OBSTACLE, HIT_CAR = 0, 1, 2, 3
 
 
+#: ``ray_layout="forward"``: a ray's angle is ``fov / 2 * (a u + (1 - a) u^3)`` for ``u`` evenly
+#: spaced in [-1, 1], so the rays ahead are this share of the even spacing apart (and those at
+#: the edges 3 - 2a times it)
+FORWARD_SPACING = 0.35
+RAY_LAYOUTS = ("uniform", "forward")
+
+
+def ray_angles(num_rays: int, fov: float, layout: str = "uniform") -> np.ndarray:
+    """The rays' angles (radians, right to left, 0 = ahead): evenly spread over ``fov``
+    (``"uniform"``; 360 = all round without repeating the rear ray), or packed ahead
+    (``"forward"``, :data:`FORWARD_SPACING`), where a small box far down the road falls between
+    evenly spread rays (64 over 240 degrees are 2 m apart at 30 m)."""
+    if layout not in RAY_LAYOUTS:
+        raise ValueError(f"ray layout {layout!r}: unknown (known: {', '.join(RAY_LAYOUTS)})")
+    if num_rays == 1:
+        return np.zeros(1)
+    if layout == "uniform":
+        if fov >= 360.0:
+            return np.radians(-180.0 + 360.0 * (np.arange(num_rays) + 0.5) / num_rays)
+        return np.radians(np.linspace(-fov / 2, fov / 2, num_rays))
+    u = np.linspace(-1.0, 1.0, num_rays)
+    if fov >= 360.0:  # the rear ray at both ends would repeat: stop short of it
+        u = u * (num_rays - 1) / num_rays
+    return np.radians(fov / 2 * (FORWARD_SPACING * u + (1 - FORWARD_SPACING) * u ** 3))
+
+
 class RaySensor:
     """``num_rays`` rays spread over ``fov`` degrees (centred on the heading; 360 = all round,
-    evenly spaced without repeating the rear ray), each ``ray_range`` metres long."""
+    without repeating the rear ray) as ``layout`` says (:func:`ray_angles`), each ``ray_range``
+    metres long."""
 
     def __init__(self, space: pymunk.Space, num_rays: int = 16, fov: float = 240.0, ray_range: float = 50.0,
-                 group: int = 1, mask: int = CAT_WALL | CAT_OBSTACLE | CAT_CAR, nearest_space: pymunk.Space | None = None):
+                 group: int = 1, mask: int = CAT_WALL | CAT_OBSTACLE | CAT_CAR, nearest_space: pymunk.Space | None = None,
+                 layout: str = "uniform"):
         self.space = space
         self.nearest_space = space if nearest_space is None else nearest_space
         self.num_rays = int(num_rays)
@@ -44,13 +72,7 @@ class RaySensor:
         self.ray_range = float(ray_range)
         self.group = group
         self.mask = mask
-        if self.num_rays == 1:
-            angles = np.zeros(1)
-        elif self.fov >= 360.0:
-            angles = np.radians(-180.0 + 360.0 * (np.arange(self.num_rays) + 0.5) / self.num_rays)
-        else:
-            angles = np.radians(np.linspace(-self.fov / 2, self.fov / 2, self.num_rays))
-        self.angles = angles
+        self.angles = angles = ray_angles(self.num_rays, self.fov, layout)
         self._dirs = [(math.cos(a), math.sin(a)) for a in angles]
         self.dirs = np.column_stack([np.cos(angles), np.sin(angles)])  # relative to the heading (the traffic's rays)
         self.filter = pymunk.ShapeFilter(group=group, categories=ALL_CATEGORIES, mask=mask)

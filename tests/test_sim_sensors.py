@@ -67,3 +67,35 @@ def test_env_rays_read_the_track_edges_and_obstacles():
     env = DriveEnv(track="oval", start=(0.0, 0.0, 30.0), start_noise=0.0)
     obs, _ = env.reset(seed=0)
     assert obs[-1] == pytest.approx(30.0 / 180.0, abs=1e-3)
+
+
+def test_forward_rays_pack_ahead_and_see_a_box_the_even_ones_miss():
+    from drivesim.sensors import FORWARD_SPACING, ray_angles
+
+    even, ahead = ray_angles(64, 240.0), ray_angles(64, 240.0, "forward")
+    assert ahead[0] == pytest.approx(even[0]) and ahead[-1] == pytest.approx(even[-1])  # the same field of view
+    assert np.all(np.diff(ahead) > 0) and ahead == pytest.approx(-ahead[::-1])  # right to left, symmetric
+    gaps, even_gap = np.diff(ahead), np.diff(even).mean()
+    assert gaps.min() == pytest.approx(FORWARD_SPACING * even_gap, rel=0.05)  # packed ahead ...
+    assert gaps.max() > 2 * even_gap  # ... sparser at the edges
+    all_round = ray_angles(8, 360.0, "forward")
+    assert np.degrees(all_round[-1] - all_round[0]) < 360.0  # no repeated rear ray
+    with pytest.raises(ValueError, match="ray layout 'fan': unknown"):
+        ray_angles(8, 180.0, "fan")
+    # a 1 m box 35 m dead ahead: between the two middle rays of 64 even ones (1.2 m either side there)
+    box = [{"x": 35.0, "y": 0.0, "length": 1.0, "width": 1.0}]
+    seen = {}
+    for layout in ("uniform", "forward"):
+        env = DriveEnv(track="oval", num_rays=64, fov=240.0, start_noise=0.0, obstacles=box, ray_layout=layout)
+        obs, _ = env.reset(seed=0)
+        seen[layout] = float(obs[30:34].min() * 50.0)  # the 4 rays nearest dead ahead
+    assert seen["forward"] == pytest.approx(34.5, abs=0.1)
+    assert seen["uniform"] > 45.0  # nothing there: the box is missed
+
+
+def test_a_bad_ray_layout_is_refused_by_name():
+    from drivesim.config import EnvConfigError
+
+    with pytest.raises(EnvConfigError) as info:
+        DriveEnv(track="oval", ray_layout="fan")
+    assert info.value.key == "ray_layout"
