@@ -29,12 +29,12 @@ def parse_randomize(text: str) -> Any:
 
 
 def reference_trials(randomize: Any, count: int, workers: int = 1, env_kwargs: dict | None = None,
-                     generator: str = "random") -> list:
-    """The reference driver's lap trials on the first ``count`` test tracks of ``generator``
-    with ``randomize=`` (``"none"``: plain) on top of ``env_kwargs``, over ``workers`` processes."""
+                     generator: str = "random", first: int = TEST_SEED_START) -> list:
+    """The reference driver's lap trials on the ``count`` held-out tracks of ``generator`` from
+    seed ``first`` (default: the test tracks) with ``randomize=`` (``"none"``: plain) on top of
+    ``env_kwargs``, over ``workers`` processes."""
     world = randomized_settings(dict(env_kwargs or {}), randomize)
-    return parallel_lap_trials(drivesim.ReferenceDriver, heldout_tracks(count, TEST_SEED_START, generator), workers,
-                               **world)
+    return parallel_lap_trials(drivesim.ReferenceDriver, heldout_tracks(count, first, generator), workers, **world)
 
 
 def main() -> None:

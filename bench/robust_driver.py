@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from randomized_reference import parse_randomize, reference_trials  # noqa: E402
 
 from drivesim.conditions import breakdown, breakdown_table  # noqa: E402
-from drivesim.evaluation import (TEST_SEED_START, heldout_tracks, nan_to_none, parallel_lap_trials,  # noqa: E402
+from drivesim.evaluation import (HELDOUT_SEED_START, TEST_SEED_START, heldout_tracks, nan_to_none, parallel_lap_trials,  # noqa: E402
                                  randomized_settings, relative_lap_times, summary)
 from drivesim.tracks import GENERATORS  # noqa: E402
 
@@ -65,7 +65,24 @@ class CheckpointDriver:
             torch.set_num_threads(1)
             self._policy = agents.load_policy(self.path())
             agents.check_compatible(self._policy, env, "drivesim/Track-v0")
+        _check_readings(self.checkpoint, self._policy.env_kwargs, env)
         return self._policy
+
+
+def _check_readings(checkpoint: str, trained_with: dict[str, Any], env) -> None:
+    """The env must give the checkpoint the readings it was trained on: some (``ray_layout``)
+    keep the observation's shape, so a mismatch would pass every space check and drive blind."""
+    from dataclasses import fields
+
+    from drivesim.config import OBSERVATION_SETTINGS, EnvConfig
+
+    defaults = {f.name: f.default for f in fields(EnvConfig)}
+    config = env.unwrapped.config
+    for key in OBSERVATION_SETTINGS:
+        want, have = trained_with.get(key, defaults[key]), getattr(config, key)
+        if want != have:
+            raise ValueError(f"{checkpoint} was trained with {key}={want!r}, but the env has {key}={have!r}: "
+                             "give the checkpoint's readings in --env-kwargs")
 
 
 class SB3Driver:
@@ -157,6 +174,9 @@ def main() -> None:
     ap.add_argument("--env-kwargs", default="{}", help="JSON: settings of both worlds (e.g. the observation's)")
     ap.add_argument("--generator", default="random", choices=GENERATORS,
                     help="which generator's test tracks: 'random' (star-shaped, the targets') or 'switchback'")
+    ap.add_argument("--track-set", choices=("test", "validation"), default="test",
+                    help="'test' (seeds 2,000,000 and up: the targets') or 'validation' (1,000,000 and up: to choose a "
+                         "driver, e.g. among seeds, without looking at the test tracks)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
@@ -175,11 +195,12 @@ def main() -> None:
         drivers["sb3-ppo"] = train_sb3(args.train_sb3, args.sb3_seed, json.loads(args.sb3_env_kwargs), args.sb3_out)
     elif args.sb3:
         drivers["sb3-ppo"] = SB3Driver(args.sb3, args.sb3_vecnormalize)
-    tracks = heldout_tracks(args.tracks, TEST_SEED_START, args.generator)
+    first = TEST_SEED_START if args.track_set == "test" else HELDOUT_SEED_START
+    tracks = heldout_tracks(args.tracks, first, args.generator)
     results: dict[str, Any] = {"command": " ".join(sys.argv), "tracks": [tracks[0], tracks[-1]]}
     for world, randomize in (("plain", "none"), ("randomized", spec)):
         t = time.perf_counter()
-        reference = reference_trials(randomize, args.tracks, args.workers, base, args.generator)
+        reference = reference_trials(randomize, args.tracks, args.workers, base, args.generator, first)
         trials = {name: parallel_lap_trials(d, tracks, args.workers, **randomized_settings(base, randomize))
                   for name, d in drivers.items()}
         rows = [judge("reference driver", reference, reference)] + [judge(n, tr, reference) for n, tr in trials.items()]

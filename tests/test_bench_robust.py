@@ -29,3 +29,18 @@ def test_robust_driver_bench_judges_every_driver_on_the_same_tracks(tmp_path):
         assert sum(row["episodes"] for row in r["breakdown"]["hybrid"] if row["condition"] == "friction") == 2
     assert report["plain"]["drivers"]["hybrid"]["completion"] == 1.0  # the pretrained driver laps plain tracks
     assert {t["target"]: t["met"] for t in report["targets"]}["plain: hybrid 100% clean laps"] is True
+
+
+def test_robust_driver_bench_judges_switchback_and_validation_tracks_and_refuses_the_wrong_readings(tmp_path):
+    out = tmp_path / "robust.json"
+    cmd = [sys.executable, str(ROOT / "bench" / "robust_driver.py"), "--checkpoint", "pretrained", "--tracks", "1",
+           "--workers", "1", "--generator", "switchback", "--track-set", "validation", "--json", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    assert report["tracks"] == ["switchback:1000000", "switchback:1000000"]
+    assert [t["track"] for t in report["plain"]["per_track"]["reference"]] == ["switchback:1000000"]
+    # the same observation shape, other readings: refused by name rather than driven blind
+    done = subprocess.run(cmd[:-2] + ["--env-kwargs", '{"ray_layout": "forward"}'], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=300)
+    assert done.returncode != 0 and "trained with ray_layout='uniform', but the env has ray_layout='forward'" in done.stderr
