@@ -23,7 +23,7 @@ This module is env-agnostic: the expert is any ``expert(obs, episode_start) -> a
 their own observations in ``info["expert_action"]`` (at reset and at every step), which lets
 an expert that reads the env's state run in the env's worker processes. drivesim's command
 line wires its reference driver in (``drivesim train --imitate STEPS``; with
-``--imitate-workers``, as ``drivesim.driver.ExpertLabels`` in each worker).
+``--set vectorization=async``, as ``drivesim.driver.ExpertLabels`` in each worker process).
 """
 
 from __future__ import annotations

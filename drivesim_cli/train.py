@@ -186,13 +186,12 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
 
     import gymnasium as gym
     import numpy as np
+    import torch
 
     import drivesim
     from agents.algorithms import make_agent
     from agents.imitation import ImitationConfig, imitate
     from agents.rollout import make_vector_env
-    import torch
-
     from agents.train import RunState, seed_everything, usable_threads, write_run_checkpoint
 
     seed_everything(args.seed)
