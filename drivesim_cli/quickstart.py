@@ -164,7 +164,7 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
             print(f"  {label:18s} {path}")
     print("this recipe trains on plain generated tracks; how such a driver fares on wet roads, with noisy sensors, "
           "obstacles and traffic, and the robust driver for that world (--checkpoint pretrained-robust) with its "
-          "recipe, a 1M-step imitation of about 20 minutes: drivesim_cli/pretrained/README.md")
+          "recipe, a 1M-step imitation of about 15 minutes: drivesim_cli/pretrained/README.md")
     return outputs
 
 
