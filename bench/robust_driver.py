@@ -12,8 +12,9 @@ trained on nor used to pick a checkpoint), episode seed 0, so every driver meets
 ``--env-kwargs`` (default: the default settings); the randomised world adds
 ``randomize=--randomize`` (default ``"full"``). The reference driver's trials are
 ``bench/randomized_reference.py``'s. ``--generator switchback`` judges on switchback circuits
-(:mod:`drivesim.switchback`, hairpins in a row) instead of the star-shaped test tracks. Printed per world: clean laps, mean lap time, the mean of
-lap time / the reference's on the tracks both lapped, collisions; the targets (randomised
+(:mod:`drivesim.switchback`, hairpins in a row) instead of the star-shaped test tracks, and
+``--track-set validation`` on the validation tracks. Printed per world: clean laps, mean lap
+time, the mean of lap time / the reference's on the tracks both lapped, collisions; the targets (randomised
 >= 95 % clean laps; plain 100 % at <= 1.0x the reference; hybrid >= SB3 on the randomised
 world); and the randomised world by condition. ``--workers`` processes (the results do not
 depend on it).
@@ -37,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from randomized_reference import parse_randomize, reference_trials  # noqa: E402
 
 from drivesim.conditions import breakdown, breakdown_table  # noqa: E402
-from drivesim.evaluation import (HELDOUT_SEED_START, TEST_SEED_START, heldout_tracks, nan_to_none, parallel_lap_trials,  # noqa: E402
-                                 randomized_settings, relative_lap_times, summary)
+from drivesim.evaluation import (HELDOUT_SEED_START, TEST_SEED_START, heldout_tracks, nan_to_none,  # noqa: E402
+                                 parallel_lap_trials, randomized_settings, relative_lap_times, summary)
 from drivesim.tracks import GENERATORS  # noqa: E402
 
 

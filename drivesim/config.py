@@ -28,7 +28,8 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .tracks import GENERATORS, Obstacle, Track, TrackError, parse_start
+from .sensors import RAY_LAYOUTS
+from .tracks import GENERATORS, Obstacle, Track, TrackError, parse_start, split_generated
 
 __all__ = ["EnvConfig", "EnvConfigError", "UnknownSettingError", "markdown_table", "OBSERVATION_SETTINGS",
            "observation_settings"]
@@ -169,10 +170,11 @@ def _check_track(key: str, v: Any) -> Any:
     if not (v is None or isinstance(v, (str, os.PathLike, Track))):
         raise EnvConfigError(key, v, "must be a built-in name, a path to a .toml file, a Track, 'random:SEED' or "
                              "'switchback:SEED'")
-    kind = v.split(":", 1)[0] if isinstance(v, str) and ":" in v else None
-    if kind in GENERATORS:
+    generated = split_generated(v) if isinstance(v, str) else None
+    if generated is not None:
+        kind, seed_text = generated
         try:
-            seed = int(v[len(kind) + 1:])
+            seed = int(seed_text)
         except ValueError:
             seed = -1
         if not 0 <= seed < MAX_SEED:
@@ -327,7 +329,7 @@ class EnvConfig:
                          "field of view of the rays, degrees, centred on the heading (360 = all round)")
     ray_range: float = setting(50.0, Real(0.0, 1000.0, lo_open=True),
                                "ray length, metres (the normalising constant of the ray readings)")
-    ray_layout: str = setting("uniform", Choice(("uniform", "forward")),
+    ray_layout: str = setting("uniform", Choice(RAY_LAYOUTS),
                               "`\"uniform\"` (rays evenly spread over `fov`) or `\"forward\"` (packed ahead, 0.35 of "
                               "the even spacing there and 2.3 times it at the edges: a small box far ahead falls "
                               "between evenly spread rays)")

@@ -131,4 +131,3 @@ def generate_switchback_track(seed: int) -> Track:
         description=f"switchbacks from seed {seed}: {legs} legs joined by {legs - 1} hairpins of {r:.1f} m radius, "
                     f"{width:.1f} m wide",
         min_radius=width / 2 + HAIRPIN_MARGIN - 0.5)  # the spline may round a hairpin a little tighter
-

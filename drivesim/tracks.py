@@ -67,6 +67,7 @@ __all__ = [
     "list_tracks",
     "generate_track",
     "generator",
+    "split_generated",
     "GENERATORS",
     "parse_obstacles",
     "parse_start",
@@ -481,9 +482,9 @@ def load_track(name_or_path: "str | os.PathLike[str] | Track") -> Track:
     if isinstance(name_or_path, Track):
         return name_or_path
     spec = os.fspath(name_or_path)
-    kind = spec.split(":", 1)[0]
-    if kind in GENERATORS and ":" in spec:
-        seed_text = spec.split(":", 1)[1]
+    generated = split_generated(spec)
+    if generated is not None:
+        kind, seed_text = generated
         try:
             seed = int(seed_text)
         except ValueError:
@@ -557,6 +558,12 @@ def generator(kind: str):
         return generate_switchback_track
     raise ValueError(f"unknown track generator {kind!r} (known: {', '.join(GENERATORS)})")
 
+
+def split_generated(spec: str) -> tuple[str, str] | None:
+    """``(generator, seed text)`` of a generated track's name such as ``"switchback:12"``; ``None``
+    for any other track name or path."""
+    kind, sep, seed_text = spec.partition(":")
+    return (kind, seed_text) if sep and kind in GENERATORS else None
 
 
 @lru_cache(maxsize=256)
