@@ -199,21 +199,21 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
     if cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
         envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs)] * cfg.num_envs,
                                          autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
+        expert = None
     else:
         envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
+        drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
+
+        def expert(obs, episode_start):
+            for i in np.flatnonzero(episode_start):
+                drivers[i].reset()
+            return np.stack([d() for d in drivers]).astype(np.float32)
+
     try:
         obs_space, act_space = envs.single_observation_space, envs.single_action_space
         agent = make_agent(args.algo, cfg, obs_space, act_space)
         if start is not None:
             agent.load_state_dict(start[0].agent)
-        expert = None
-        if cfg.vectorization != "async":
-            drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
-
-            def expert(obs, episode_start):
-                for i in np.flatnonzero(episode_start):
-                    drivers[i].reset()
-                return np.stack([d() for d in drivers]).astype(np.float32)
 
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
