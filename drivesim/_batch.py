@@ -46,8 +46,8 @@ _KIND = {k: j for j, k in enumerate(CONTACT_KINDS)}
 def is_fast(env) -> bool:
     """True when this episode of ``env`` (a DriveEnv just reset) runs on the fast path."""
     cfg = env.config
-    return (FAST_PATH_AVAILABLE and env.fleet is None and not (cfg.ray_hit_info or cfg.observe_motion or cfg.observe_grip or cfg.observe_route)
-            and env.render_mode is None)
+    extra_readings = cfg.ray_hit_info or cfg.observe_motion or cfg.observe_grip or cfg.observe_route or cfg.observe_objects
+    return FAST_PATH_AVAILABLE and env.fleet is None and not extra_readings and env.render_mode is None
 
 
 def _addr(cdata) -> int:

@@ -317,6 +317,10 @@ class EnvConfig:
     observe_route: bool = setting(False, Flag(), "add to the observation the road ahead as a navigation map gives it "
                                                  "(see `drivesim.route`): the lateral offset from the centreline / half "
                                                  "the width, and the sharpest curvature in 13 bands from 0 to 200 m ahead")
+    observe_objects: int = setting(0, Integer(0, 32), "add to the observation the nearest N boxes and traffic cars as a "
+                                                      "perception stack's object list gives them (see "
+                                                      "`drivesim.objects`): per object what it is, the gap along the "
+                                                      "road, its edges across it and its speed; 0 = none")
     friction: Any = setting(1.0, Custom(_check_friction, "number, 0 (excluded) to 5, or `(low, high)` within it"),
                             "tyre grip multiplier (1.0 = dry asphalt, ~0.7 wet, ~0.2 ice), or `(low, high)`: "
                             "a value drawn uniformly from `self.np_random` at every reset (domain "
@@ -406,8 +410,8 @@ class EnvConfig:
 
 #: the settings of the car's sensors, which shape the observation and change nothing in the world:
 #: a policy trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
-OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "num_rays", "fov", "ray_range",
-                        "ray_layout")
+OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects", "num_rays",
+                        "fov", "ray_range", "ray_layout")
 
 
 def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:

@@ -36,6 +36,7 @@ from gymnasium import spaces
 
 from .car import Car, CarParams
 from .config import EnvConfig, UnknownSettingError, markdown_table
+from .objects import OBJECT_DIMS, ObjectList
 from .progress import Progress
 from .randomize import track_key
 from .route import ROUTE_DIMS, RoutePreview
@@ -43,6 +44,9 @@ from .sensors import HIT_CAR, RaySensor
 from .tracks import Track, generator
 from .traffic import parse_traffic
 from .world import CONTACT_KINDS, WALL_RADIUS, World, resolve_track, resolve_traffic
+
+#: the low end of one object's readings in the observation space (what it is reads from 0)
+OBJECT_LOW = np.array([0.0] + [-1.0] * (OBJECT_DIMS - 1))
 
 __all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
 
@@ -90,7 +94,11 @@ class DriveEnv(gym.Env):
     clipped to [0, 1], the road-friction estimate of a car's stability control;
     ``observe_route`` then appends ``ROUTE_DIMS`` (14): the lateral offset from the centreline /
     half the width, and the sharpest curvature of the road in each of 13 bands up to 200 m ahead
-    (:mod:`drivesim.route`, a navigation map's view of the bends beyond the rays), in [-1, 1].
+    (:mod:`drivesim.route`, a navigation map's view of the bends beyond the rays), in [-1, 1];
+    ``observe_objects=N`` then appends ``OBJECT_DIMS`` (5) per object for the N nearest boxes and
+    cars (:mod:`drivesim.objects`, a perception stack's object list): what it is, the gap along
+    the road / ``ray_range``, its left and right edges from the centreline / half the width, and
+    its speed / 50 m/s (an empty slot reads 0, 1, 0, 0, 0).
 
     ## Reward
 
@@ -198,6 +206,9 @@ class DriveEnv(gym.Env):
                                 nearest_space=self.space, layout=cfg.ray_layout)
         self.progress = Progress(self.track)
         self.route = RoutePreview(self.track) if cfg.observe_route else None
+        p = self.car_params
+        self.objects = ObjectList(self.track, self.obstacles, self.sensor, cfg.observe_objects, p.length,
+                                  p.width) if cfg.observe_objects else None
         cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)
         self._make_fleet(cars)
         self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees
@@ -421,6 +432,9 @@ class DriveEnv(gym.Env):
             obs = np.concatenate([obs, np.array([min(self.car.friction / GRIP_SCALE, 1.0)], np.float32)])
         if self.route is not None:
             obs = np.concatenate([obs, self.route.readings(self.progress.segment, self.progress.s, x, y)])
+        if self.objects is not None:
+            obs = np.concatenate([obs, self.objects.readings(self.progress.s, x, y, self.fleet, self.np_random,
+                                                             self._sensor_noise, self._sensor_dropout)])
         if clearance is None:
             clearance = self._clearance(x, y, ang)
         return obs, clearance
@@ -556,7 +570,8 @@ def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
     low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else [])
                          + ([-np.ones(MOTION_DIMS)] if cfg.observe_motion else [])
                          + ([np.zeros(1)] if cfg.observe_grip else [])
-                         + ([-np.ones(ROUTE_DIMS)] if cfg.observe_route else []))
+                         + ([-np.ones(ROUTE_DIMS)] if cfg.observe_route else [])
+                         + ([np.tile(OBJECT_LOW, cfg.observe_objects)] if cfg.observe_objects else []))
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)

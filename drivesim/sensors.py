@@ -82,6 +82,8 @@ class RaySensor:
             self._pinfo = _ffi.new("cpPointQueryInfo *")
             self._cfilter = _ffi.new("cpShapeFilter *", (group, ALL_CATEGORIES, mask))[0]
             self._cclear = _ffi.new("cpShapeFilter *", (group, ALL_CATEGORIES, CAT_WALL | CAT_OBSTACLE))[0]
+            self._cwalls = _ffi.new("cpShapeFilter *", (group, ALL_CATEGORIES, CAT_WALL))[0]
+        self.walls_filter = pymunk.ShapeFilter(group=group, categories=ALL_CATEGORIES, mask=CAT_WALL)
 
     def cast(self, x: float, y: float, heading: float) -> list[float]:
         """Distances (metres, ``ray_range`` when nothing is hit) for the car at ``(x, y, heading)``."""
@@ -133,6 +135,14 @@ class RaySensor:
                     frac[k] = hit.alpha
                     kind[k] = HIT_OBSTACLE if hit.shape.filter.categories & CAT_OBSTACLE else HIT_WALL
         return frac, kind
+
+    def wall_between(self, x0: float, y0: float, x1: float, y1: float) -> bool:
+        """True when a wall crosses the segment from ``(x0, y0)`` to ``(x1, y1)`` (what hides an
+        object from the car: :mod:`drivesim.objects`)."""
+        if _RAW:
+            return _lib.cpSpaceSegmentQueryFirst(self.space._space, (x0, y0), (x1, y1), 0.0, self._cwalls,
+                                                 self._info) != _ffi.NULL
+        return self.space.segment_query_first((x0, y0), (x1, y1), 0.0, self.walls_filter) is not None  # pragma: no cover
 
     def nearest(self, x: float, y: float, max_distance: float) -> tuple[float, float, float]:
         """``(distance, px, py)``: the nearest wall/obstacle surface point to ``(x, y)`` within
