@@ -71,19 +71,12 @@ class CheckpointDriver:
 
 
 def _check_readings(checkpoint: str, trained_with: dict[str, Any], env) -> None:
-    """The env must give the checkpoint the readings it was trained on: some (``ray_layout``)
-    keep the observation's shape, so a mismatch would pass every space check and drive blind."""
-    from dataclasses import fields
+    """The env must give the checkpoint the readings it was trained on (drivesim.config.readings_mismatch)."""
+    from drivesim.config import readings_mismatch
 
-    from drivesim.config import OBSERVATION_SETTINGS, EnvConfig
-
-    defaults = {f.name: f.default for f in fields(EnvConfig)}
-    config = env.unwrapped.config
-    for key in OBSERVATION_SETTINGS:
-        want, have = trained_with.get(key, defaults[key]), getattr(config, key)
-        if want != have:
-            raise ValueError(f"{checkpoint} was trained with {key}={want!r}, but the env has {key}={have!r}: "
-                             "give the checkpoint's readings in --env-kwargs")
+    problem = readings_mismatch(trained_with, env.unwrapped.config)
+    if problem:
+        raise ValueError(f"{checkpoint} was {problem}: give the checkpoint's readings in --env-kwargs")
 
 
 class SB3Driver:

@@ -32,7 +32,7 @@ from .sensors import RAY_LAYOUTS
 from .tracks import GENERATORS, Obstacle, Track, TrackError, parse_start, split_generated
 
 __all__ = ["EnvConfig", "EnvConfigError", "UnknownSettingError", "markdown_table", "OBSERVATION_SETTINGS",
-           "observation_settings"]
+           "observation_settings", "readings_mismatch"]
 
 
 class EnvConfigError(ValueError):
@@ -412,11 +412,24 @@ class EnvConfig:
 #: a policy trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
 OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects", "num_rays",
                         "fov", "ray_range", "ray_layout")
+_DEFAULTS = {f.name: f.default for f in fields(EnvConfig) if f.name in OBSERVATION_SETTINGS}
 
 
 def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """The :data:`OBSERVATION_SETTINGS` among ``env_kwargs`` that are set and on (e.g. a checkpoint's)."""
     return {k: env_kwargs[k] for k in OBSERVATION_SETTINGS if env_kwargs.get(k)}
+
+
+def readings_mismatch(trained_with: Mapping[str, Any], config: EnvConfig) -> str | None:
+    """Why an env of ``config`` does not give a policy trained with the settings ``trained_with``
+    (e.g. a checkpoint's env kwargs) the readings it learned on, or None when it does. Some
+    (``ray_layout``, ``fov``, ``ray_range``) keep the observation's shape, so a mismatch would pass
+    every space check and the policy would drive blind."""
+    for key in OBSERVATION_SETTINGS:
+        want, have = trained_with.get(key, _DEFAULTS[key]), getattr(config, key)
+        if want != have:
+            return f"trained with {key}={want!r}, but the env has {key}={have!r}"
+    return None
 
 
 def _default_text(f) -> str:

@@ -160,8 +160,13 @@ def _drive_one(policy, env_id: str, kwargs: dict, seed: int):
 
 def _check_compatible(policy, env, env_id: str) -> None:
     import agents
+    from drivesim.config import EnvConfig, readings_mismatch
 
     try:
         agents.check_compatible(policy, env, env_id)
     except agents.CheckpointError as err:
         raise CLIError(str(err)) from None
+    config = getattr(env.unwrapped, "config", None)
+    problem = readings_mismatch(policy.env_kwargs or {}, config) if isinstance(config, EnvConfig) else None
+    if problem:  # e.g. --env-kwargs overriding a reading that keeps the observation's shape: it would drive blind
+        raise CLIError(f"the checkpoint was {problem} (--env-kwargs must keep the readings it was trained with)")

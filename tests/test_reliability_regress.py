@@ -199,3 +199,8 @@ def test_a_checkpoint_trained_with_extra_readings_gets_them_in_every_drivesim_sc
     assert main(["eval", "--checkpoint", str(tmp_path / "cp"), "--episodes", "1", "--env-kwargs", '{"track": "hairpins"}',
                  "--json", str(tmp_path / "e.json")]) == 0
     assert json.loads((tmp_path / "e.json").read_text())["env_kwargs"] == {"observe_motion": True, "track": "hairpins"}
+    # a reading that keeps the observation's shape, changed: refused by name rather than driven blind
+    capsys.readouterr()
+    assert main(["eval", "--checkpoint", str(tmp_path / "cp"), "--episodes", "1",
+                 "--env-kwargs", '{"track": "hairpins", "ray_layout": "forward"}']) == 2
+    assert "trained with ray_layout='uniform', but the env has ray_layout='forward'" in capsys.readouterr().err
