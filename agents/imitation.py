@@ -67,6 +67,11 @@ class ImitationConfig:
     """Samples per gradient step."""
     lr: float = 1e-3
     """Adam learning rate of the fit (its own optimiser: the agent's is left for RL)."""
+    action_weights: tuple[float, ...] | None = None
+    """Box actions: a weight per action dimension in the squared error (None: all 1). An expert
+    whose one action is a high-gain feedback (drivesim's throttle: 0.6 per m/s of speed error)
+    gives labels the student cannot match closely; their error would swamp a small, important
+    one (steering round a box)."""
 
     def validate(self) -> None:
         for name in ("steps", "rounds", "epochs", "batch_size"):
@@ -77,6 +82,10 @@ class ImitationConfig:
             raise ConfigError(f"imitation beta_decay: must be in [0, 1], got {self.beta_decay!r}")
         if not self.lr > 0:
             raise ConfigError(f"imitation lr: must be > 0, got {self.lr!r}")
+        w = self.action_weights
+        if w is not None and (not w or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0
+                                                and np.isfinite(x) for x in w) or not any(x > 0 for x in w)):
+            raise ConfigError(f"imitation action_weights: must be numbers >= 0, not all 0, got {w!r}")
 
 
 @dataclass
@@ -97,11 +106,12 @@ class RoundStats:
     seconds: float
 
 
-def _policy_loss(actor, obs_n: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def _policy_loss(actor, obs_n: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
     d = actor.dist(obs_n)
     if actor.discrete:
         return -d.log_prob(target).mean()
-    return ((d.mean - target) ** 2).sum(-1).mean()
+    err = (d.mean - target) ** 2
+    return (err if weights is None else err * weights).sum(-1).mean()
 
 
 def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: ImitationConfig, seed: int = 0,
@@ -117,6 +127,13 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
     generator = torch.Generator().manual_seed(seed)
     optimizer = torch.optim.Adam(agent.actor.parameters(), lr=cfg.lr)
     discrete = agent.discrete
+    weights = None
+    if cfg.action_weights is not None and not discrete:
+        shape = envs.single_action_space.shape
+        if len(cfg.action_weights) != int(np.prod(shape)):
+            raise ConfigError(f"imitation action_weights: {len(cfg.action_weights)} given, the action space has "
+                              f"{int(np.prod(shape))} dimensions")
+        weights = torch.tensor(cfg.action_weights, dtype=torch.float32).reshape(shape)
     obs_chunks: list[np.ndarray] = []
     label_chunks: list[np.ndarray] = []
     obs, info = envs.reset(seed=seed)
@@ -147,7 +164,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
         agent.obs_norm.update(new_obs)
         with torch.no_grad():
             new_loss = float(_policy_loss(agent.actor, torch.from_numpy(agent.obs_norm(new_obs)),
-                                          torch.from_numpy(new_labels)))
+                                          torch.from_numpy(new_labels), weights))
         obs_chunks.append(new_obs)
         label_chunks.append(new_labels)
         data_obs = torch.from_numpy(agent.obs_norm(np.concatenate(obs_chunks)))
@@ -159,12 +176,12 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
             perm = torch.randperm(size, generator=generator)
             for start in range(0, size, cfg.batch_size):
                 idx = perm[start:start + cfg.batch_size]
-                loss = _policy_loss(agent.actor, data_obs[idx], data_labels[idx])
+                loss = _policy_loss(agent.actor, data_obs[idx], data_labels[idx], weights)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
         with torch.no_grad():
-            fit = float(_policy_loss(agent.actor, data_obs, data_labels))
+            fit = float(_policy_loss(agent.actor, data_obs, data_labels, weights))
         stats = RoundStats(i, beta, per_round * n, episodes, terminated / episodes if episodes else 0.0, new_loss, fit,
                            time.perf_counter() - t0)
         out.append(stats)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -83,8 +84,21 @@ def add_train_parser(sub) -> None:
                         "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N. "
                         "With --set vectorization=async each sub-env runs, and is labelled, in its own process")
     p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
+    p.add_argument("--imitate-weights", type=_weights, default=None, metavar="STEER,THROTTLE",
+                   help="weights of the steering and throttle errors in --imitate's fit (default 1,1)")
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
+
+
+def _weights(text: str) -> tuple[float, ...]:
+    """argparse type: comma-separated weights, each a number >= 0."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
+    if not all(math.isfinite(v) and v >= 0 for v in values) or not any(v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"weights must be >= 0 and not all 0, got {text!r}")
+    return values
 
 
 def run_train(args) -> int:
@@ -118,6 +132,8 @@ def run_train(args) -> int:
         raise CLIError("the budget (--steps or --episodes) must be positive")
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
+    if args.imitate_weights is not None and not args.imitate:
+        raise CLIError("--imitate-weights applies to --imitate's fit: give --imitate STEPS")
     if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
         raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
                        f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")
@@ -230,7 +246,8 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
                  f"after fit {r.fit_loss:.4f} ({r.seconds:.0f} s)")
 
         with log:
-            rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds),
+            rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds,
+                                                                  action_weights=args.imitate_weights),
                              seed=args.seed, report=report)
     finally:
         envs.close()

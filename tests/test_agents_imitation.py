@@ -63,6 +63,59 @@ def test_bad_imitation_settings_are_named(bad):
         ImitationConfig(**bad).validate()
 
 
+@pytest.mark.parametrize("weights", [(), (1.0, -1.0), (0.0, 0.0), (float("nan"), 1.0), (True, 1.0)])
+def test_bad_action_weights_are_named(weights):
+    with pytest.raises(ConfigError, match="action_weights"):
+        ImitationConfig(action_weights=weights).validate()
+
+
+def _reference_expert(envs):
+    import drivesim
+
+    drivers = [drivesim.ReferenceDriver(e.unwrapped) for e in envs.envs]
+
+    def expert(obs, episode_start):
+        for i in np.flatnonzero(episode_start):
+            drivers[i].reset()
+        return np.stack([d() for d in drivers]).astype(np.float32)
+
+    return expert
+
+
+def test_action_weights_choose_which_actions_the_fit_follows():
+    """Weight 0 on the throttle: the student learns to steer as the reference driver does, and
+    its throttle is never fitted; weights of the wrong length are refused by name."""
+    import drivesim  # noqa: F401  (registers the envs)
+
+    def fit(weights):
+        torch.manual_seed(0)
+        cfg = make_config("ppo", {"num_envs": 2})
+        envs = make_vector_env("drivesim/Track-v0", {"track": "oval"}, 2)
+        agent = make_agent("ppo", cfg, envs.single_observation_space, envs.single_action_space)
+        imitate(agent, envs, _reference_expert(envs), ImitationConfig(steps=3000, rounds=1, epochs=6, batch_size=256,
+                                                                      action_weights=weights), seed=0)
+        envs.close()
+        return agent
+
+    def errors(agent):  # per action, on the reference driver's own lap
+        envs = make_vector_env("drivesim/Track-v0", {"track": "oval"}, 1)
+        expert, (obs, _), out = _reference_expert(envs), envs.reset(seed=1), []
+        start = np.ones(1, bool)
+        for _ in range(400):
+            label = expert(obs, start)
+            out.append((agent.deterministic(obs) - label) ** 2)
+            obs, *_ = envs.step(label)
+            start[:] = False
+        envs.close()
+        return np.concatenate(out).mean(0)
+
+    both, steer_only = errors(fit(None)), errors(fit((1.0, 0.0)))
+    assert steer_only[0] < 0.05 and both[0] < 0.05  # both learnt to steer
+    assert both[1] < 0.2 < steer_only[1]  # only the equally weighted fit learnt the throttle
+    with pytest.raises(ConfigError, match="3 given, the action space has 2"):
+        fit((1.0, 1.0, 1.0))
+
+
 def test_critic_warmup_trains_the_critic_only_then_the_actor():
     torch.manual_seed(0)
     cfg = make_config("hybrid", {"num_envs": 2, "n_steps": 64, "batch_size": 64, "critic_warmup": 2, "lr_schedule": "constant"})
@@ -119,6 +172,9 @@ def test_drivesim_train_imitate_fits_the_reference_driver_then_trains(tmp_path, 
     (["--env", "CartPole-v1", "--imitate", "100"], "single-car drivesim env"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "-5"], "--imitate must be >= 0"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-rounds", "0"], "--imitate-rounds"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-weights", "10,1"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "10,x"], "numbers separated by commas"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "0,0"], "not all 0"),
 ])
 def test_drivesim_train_imitate_refuses_what_it_cannot_do(tmp_path, capsys, argv, message):
     from cli_run import run
