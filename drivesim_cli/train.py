@@ -86,6 +86,10 @@ def add_train_parser(sub) -> None:
     p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
     p.add_argument("--imitate-weights", type=_weights, default=None, metavar="STEER,THROTTLE",
                    help="weights of the steering and throttle errors in --imitate's fit (default 1,1)")
+    p.add_argument("--imitate-teacher", default=None, metavar="CKPT[,CKPT...]",
+                   help="--imitate's labels are the mean deterministic action of these checkpoints (on the run's own "
+                        "observations, which must be theirs) instead of the reference driver's: several students "
+                        "distilled into one network")
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
 
@@ -132,8 +136,8 @@ def run_train(args) -> int:
         raise CLIError("the budget (--steps or --episodes) must be positive")
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
-    if args.imitate_weights is not None and not args.imitate:
-        raise CLIError("--imitate-weights applies to --imitate's fit: give --imitate STEPS")
+    if (args.imitate_weights is not None or args.imitate_teacher) and not args.imitate:
+        raise CLIError("--imitate-weights and --imitate-teacher apply to --imitate's fit: give --imitate STEPS")
     if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
         raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
                        f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")
@@ -212,7 +216,10 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
 
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
-    if cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
+    if args.imitate_teacher:  # students' mean action: needs no view of the env's state, any vectorization
+        expert = _teacher(args.imitate_teacher, args.env, env_kwargs)
+        envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
+    elif cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
         envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs)] * cfg.num_envs,
                                          autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
         expert = None
@@ -256,9 +263,43 @@ def _imitation_state(args, cfg, env_kwargs: dict, start):
                      action_space=act_space, train_seconds=seconds)
     # the imitation's own driver, before RL touches it (drivesim eval --checkpoint RUN/imitation.pt)
     write_run_checkpoint(out / "imitation.pt", args.algo, args.env, env_kwargs, cfg, agent,
-                         {**state.counters(), "imitation_steps": steps}, {"imitation": "dagger"})
+                         {**state.counters(), "imitation_steps": steps},
+                         {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver"})
     echo(f"imitation: {steps:,} labelled steps in {seconds:.0f} s (its driver: {out / 'imitation.pt'}); RL follows")
     return state, cfg, None
+
+
+def _teacher(spec: str, env_id: str, env_kwargs: dict):
+    """--imitate-teacher: ``expert(obs, episode_start)``, the mean deterministic action of the
+    checkpoints in ``spec`` (comma-separated), each checked against the run's env."""
+    import numpy as np
+
+    import agents
+    from drivesim.config import readings_mismatch
+    from drivesim_cli.checkpoints import resolve_checkpoint
+
+    env = make_env(env_id, env_kwargs)
+    policies = []
+    try:
+        for name in [x.strip() for x in spec.split(",")]:
+            try:
+                policy = agents.load_policy(resolve_checkpoint(name)) if name else None
+                if policy is None:
+                    raise ValueError("an empty checkpoint name")
+                agents.check_compatible(policy, env, env_id)
+            except (CLIError, agents.CheckpointError, OSError, ValueError) as err:
+                raise CLIError(f"--imitate-teacher {name!r}: {str(err).split(': ', 1)[-1]}") from None
+            problem = readings_mismatch(policy.env_kwargs or {}, env.unwrapped.config)
+            if problem:
+                raise CLIError(f"--imitate-teacher {name!r} was {problem}: the run's --env-kwargs must give its readings")
+            policies.append(policy)
+    finally:
+        env.close()
+
+    def expert(obs, episode_start):
+        return np.mean([p.batch(obs) for p in policies], axis=0).astype(np.float32)
+
+    return expert
 
 
 def _labelled_env(env_id: str, env_kwargs: dict):

@@ -3,6 +3,7 @@ the expert does, on real tasks with fixed seeds; a warm-up leaves the actor unto
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -168,11 +169,53 @@ def test_drivesim_train_imitate_fits_the_reference_driver_then_trains(tmp_path, 
     assert code == 0, err
 
 
+def test_drivesim_train_imitate_teacher_distils_checkpoints_into_one_student(tmp_path, capsys):
+    """--imitate-teacher A,B: the labels are the checkpoints' mean action, so the student drives
+    as their ensemble does; a teacher the run's env cannot feed is refused by name."""
+    from cli_run import TINY, run
+
+    def train(out, *extra, kwargs='{"track": "oval", "max_steps": 300}'):
+        return run(capsys, "train", "--env", "drivesim/Track-v0", "--algo", "ppo", "--steps", "64", "--out", str(out),
+                   "--env-kwargs", kwargs, "--imitate", "3000", "--imitate-rounds", "2", *extra, *TINY)
+
+    teachers = []
+    for seed in (0, 1):
+        code, _, err = train(tmp_path / f"t{seed}", "--seed", str(seed))
+        assert code == 0, err
+        teachers.append(str(tmp_path / f"t{seed}" / "imitation.pt"))
+    code, _, err = train(tmp_path / "student", "--seed", "5", "--imitate-teacher", ",".join(teachers))
+    assert code == 0, err
+    student = agents.load_policy(tmp_path / "student" / "imitation.pt")
+    assert agents.load_checkpoint(tmp_path / "student" / "imitation.pt")["collector"]["imitation_teacher"] == ",".join(teachers)
+    ensemble = [agents.load_policy(t) for t in teachers]
+    env = gym.make("drivesim/Track-v0", track="oval")
+    obs, _ = env.reset(seed=3)
+    gap_to_ensemble, gap_between_teachers = [], []
+    for _ in range(200):
+        mean = np.mean([p(obs) for p in ensemble], axis=0)
+        gap_to_ensemble.append(np.abs(student(obs) - mean).max())
+        gap_between_teachers.append(np.abs(ensemble[0](obs) - ensemble[1](obs)).max())
+        obs, _, term, trunc, _ = env.step(mean)
+        if term or trunc:
+            break
+    assert np.mean(gap_to_ensemble) < 0.1 and np.mean(gap_to_ensemble) < np.mean(gap_between_teachers), \
+        (np.mean(gap_to_ensemble), np.mean(gap_between_teachers))
+    code, _, err = train(tmp_path / "bad1", "--imitate-teacher", str(tmp_path / "nothing.pt"))
+    assert code == 2 and "--imitate-teacher" in err and "no such file" in err, err
+    code, _, err = train(tmp_path / "bad2", "--imitate-teacher", teachers[0],
+                         kwargs='{"track": "oval", "max_steps": 300, "observe_grip": true}')
+    assert code == 2 and "--imitate-teacher" in err, err  # the teacher reads no grip: another observation
+    code, _, err = train(tmp_path / "bad3", "--imitate-teacher", teachers[0],
+                         kwargs='{"track": "oval", "max_steps": 300, "ray_layout": "forward"}')
+    assert code == 2 and "trained with ray_layout='uniform'" in err, err
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--env", "CartPole-v1", "--imitate", "100"], "single-car drivesim env"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "-5"], "--imitate must be >= 0"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-rounds", "0"], "--imitate-rounds"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-weights", "10,1"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-teacher", "pretrained-robust"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "10,x"], "numbers separated by commas"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "0,0"], "not all 0"),
 ])
