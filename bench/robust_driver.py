@@ -31,6 +31,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # the worker processes are the parallelism
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -46,16 +48,21 @@ from drivesim.tracks import GENERATORS  # noqa: E402
 class CheckpointDriver:
     """A driver factory (picklable, for worker processes): the deterministic policy of an
     ``agents`` checkpoint (a file, a run directory or a shipped name such as ``pretrained-robust``),
-    checked against the env."""
+    checked against the env. Several, comma-separated, drive as one: the mean of their
+    deterministic actions (an ensemble, as ``drivesim train --imitate-teacher`` distils)."""
 
     def __init__(self, checkpoint: str):
         self.checkpoint = checkpoint
+        self.names = [x.strip() for x in checkpoint.split(",")]
         self._policy = None
 
-    def path(self) -> Path:
+    def paths(self) -> list[Path]:
+        from drivesim_cli import CLIError
         from drivesim_cli.checkpoints import resolve_checkpoint
 
-        return Path(resolve_checkpoint(self.checkpoint))
+        if not all(self.names):
+            raise CLIError(f"--checkpoint {self.checkpoint!r} names an empty checkpoint")
+        return [Path(resolve_checkpoint(name)) for name in self.names]
 
     def __call__(self, env):
         if self._policy is None:
@@ -64,10 +71,23 @@ class CheckpointDriver:
             import agents
 
             torch.set_num_threads(1)
-            self._policy = agents.load_policy(self.path())
-            agents.check_compatible(self._policy, env, "drivesim/Track-v0")
-        _check_readings(self.checkpoint, self._policy.env_kwargs, env)
+            policies = [agents.load_policy(path) for path in self.paths()]
+            for name, policy in zip(self.names, policies):
+                agents.check_compatible(policy, env, "drivesim/Track-v0")
+            self._policy = policies[0] if len(policies) == 1 else MeanPolicy(policies)
+        for name, policy in zip(self.names, getattr(self._policy, "members", [self._policy])):
+            _check_readings(name, policy.env_kwargs, env)
         return self._policy
+
+
+class MeanPolicy:
+    """policy(obs) -> the mean of several deterministic policies' actions."""
+
+    def __init__(self, members: list):
+        self.members = members
+
+    def __call__(self, obs):
+        return np.mean([p(obs) for p in self.members], axis=0).astype(np.float32)
 
 
 def _check_readings(checkpoint: str, trained_with: dict[str, Any], env) -> None:
@@ -156,7 +176,8 @@ def targets(results: dict[str, dict[str, Any]]) -> list[tuple[str, bool]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", default="pretrained", help="the hybrid driver: checkpoint, run directory or a shipped name "
-                                                                "('pretrained', 'pretrained-robust')")
+                                                                "('pretrained', 'pretrained-robust'); several, comma-separated, "
+                                                                "drive as one: their mean action")
     ap.add_argument("--sb3", metavar="MODEL.zip", help="also judge this SB3 PPO model")
     ap.add_argument("--sb3-vecnormalize", metavar="FILE.pkl", help="the SB3 model's VecNormalize statistics")
     ap.add_argument("--train-sb3", type=int, metavar="STEPS", help="first train SB3 PPO for STEPS env steps, then judge it")
@@ -182,7 +203,7 @@ def main() -> None:
     from drivesim_cli import CLIError
 
     try:  # a bad --checkpoint fails now, not after --train-sb3's hour
-        drivers["hybrid"].path()
+        drivers["hybrid"].paths()
     except CLIError as err:
         ap.error(str(err))
     if args.train_sb3:

@@ -44,3 +44,32 @@ def test_robust_driver_bench_judges_switchback_and_validation_tracks_and_refuses
     done = subprocess.run(cmd[:-2] + ["--env-kwargs", '{"ray_layout": "forward"}'], capture_output=True, text=True,
                           cwd=tmp_path, timeout=300)
     assert done.returncode != 0 and "trained with ray_layout='uniform', but the env has ray_layout='forward'" in done.stderr
+
+
+def test_an_ensemble_of_checkpoints_drives_their_mean_action_and_refuses_a_member_that_does_not_fit(monkeypatch):
+    import numpy as np
+    import pytest
+
+    import agents
+    import drivesim  # noqa: F401  (registers the envs)
+    import gymnasium as gym
+    from drivesim_cli import CLIError
+
+    monkeypatch.syspath_prepend(str(ROOT / "bench"))
+    import robust_driver
+
+    mean = robust_driver.MeanPolicy([lambda obs: np.array([1.0, -1.0]), lambda obs: np.array([0.0, 0.5])])
+    assert np.allclose(mean(None), [0.5, -0.25])
+    env = gym.make("drivesim/Track-v0")
+    try:
+        obs, _ = env.reset(seed=0)
+        single = robust_driver.CheckpointDriver("pretrained")(env)
+        twice = robust_driver.CheckpointDriver("pretrained, pretrained")(env)
+        assert isinstance(twice, robust_driver.MeanPolicy) and len(twice.members) == 2
+        assert np.allclose(twice(obs), single(obs), atol=1e-6)
+        with pytest.raises(agents.CheckpointError):  # pretrained-robust reads more than this env gives
+            robust_driver.CheckpointDriver("pretrained,pretrained-robust")(env)
+    finally:
+        env.close()
+    with pytest.raises(CLIError, match="empty checkpoint"):
+        robust_driver.CheckpointDriver("pretrained,").paths()
