@@ -164,7 +164,8 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
             print(f"  {label:18s} {path}")
     print("this recipe trains on plain generated tracks; how such a driver fares on wet roads, with noisy sensors, "
           "obstacles and traffic, and the robust driver for that world (--checkpoint pretrained-robust) with its "
-          "recipe, a 1M-step imitation of about 15 minutes: drivesim_cli/pretrained/README.md")
+          "recipe (five 15-minute imitations of the reference driver, distilled into one network: about an hour on "
+          "2 cores): drivesim_cli/pretrained/README.md")
     return outputs
 
 
