@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from pathlib import Path
 
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
+from drivesim_cli.imitate import IMITABLE, action_weights, imitation_state
 from drivesim_cli.checks import seed as seed_type
 from drivesim_cli.ray_support import add_ray_arguments, check_workers, session
 
@@ -84,7 +84,7 @@ def add_train_parser(sub) -> None:
                         "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N. "
                         "With --set vectorization=async each sub-env runs, and is labelled, in its own process")
     p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
-    p.add_argument("--imitate-weights", type=_weights, default=None, metavar="STEER,THROTTLE",
+    p.add_argument("--imitate-weights", type=action_weights, default=None, metavar="STEER,THROTTLE",
                    help="weights of the steering and throttle errors in --imitate's fit (default 1,1)")
     p.add_argument("--imitate-teacher", default=None, metavar="CKPT[,CKPT...]",
                    help="--imitate's labels are the mean deterministic action of these checkpoints (on the run's own "
@@ -92,17 +92,6 @@ def add_train_parser(sub) -> None:
                         "distilled into one network")
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
-
-
-def _weights(text: str) -> tuple[float, ...]:
-    """argparse type: comma-separated weights, each a number >= 0."""
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
-    if not all(math.isfinite(v) and v >= 0 for v in values) or not any(v > 0 for v in values):
-        raise argparse.ArgumentTypeError(f"weights must be >= 0 and not all 0, got {text!r}")
-    return values
 
 
 def run_train(args) -> int:
@@ -147,7 +136,7 @@ def run_train(args) -> int:
     env_kwargs = scenario_kwargs
     make_env(args.env, env_kwargs).close()  # bad settings are refused here, not in a worker mid-way
     if args.imitate:
-        start = _imitation_state(args, cfg, env_kwargs, start)
+        start = imitation_state(args, cfg, env_kwargs, start, _echo(args))
     with session(args.ray) as ray_session:
         make_collector = _ray_collector(ray_session, args, cfg.num_envs)
         evaluator = _heldout_evaluator(args, env_kwargs, ray_session)
@@ -193,122 +182,6 @@ def _initial_state(args, overrides: dict):
     state = RunState(seed=args.seed, agent=ckpt["agent"], env_id=ckpt["env_id"], observation_space=obs_space,
                      action_space=act_space)
     return state, cfg, f"checkpoint {path.name} (--init-from)" + (" + overrides" if overrides or args.config else "")
-
-
-#: the envs whose reference driver --imitate can follow (MultiCar's cars are not single envs)
-IMITABLE = ("drivesim/Track-v0", "drivesim/RandomTrack-v0")
-
-
-def _imitation_state(args, cfg, env_kwargs: dict, start):
-    """--imitate: the RunState of a fresh run whose actor (and observation normaliser) DAgger
-    fitted to the reference driver, on the run's own envs and seed (from --init-from's agent if given)."""
-    import functools
-
-    import gymnasium as gym
-    import numpy as np
-    import torch
-
-    import drivesim
-    from agents.algorithms import make_agent
-    from agents.imitation import ImitationConfig, imitate
-    from agents.rollout import make_vector_env
-    from agents.train import RunState, seed_everything, usable_threads, write_run_checkpoint
-
-    seed_everything(args.seed)
-    torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
-    if args.imitate_teacher:  # students' mean action: needs no view of the env's state, any vectorization
-        expert = _teacher(args.imitate_teacher, args.env, env_kwargs)
-        envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
-    elif cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
-        envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs)] * cfg.num_envs,
-                                         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
-        expert = None
-    else:
-        envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
-        drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
-
-        def expert(obs, episode_start):
-            for i in np.flatnonzero(episode_start):
-                drivers[i].reset()
-            return np.stack([d() for d in drivers]).astype(np.float32)
-
-    try:
-        obs_space, act_space = envs.single_observation_space, envs.single_action_space
-        agent = make_agent(args.algo, cfg, obs_space, act_space)
-        if start is not None:
-            agent.load_state_dict(start[0].agent)
-
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        log = (out / "imitation.csv").open("w")
-        log.write("round,beta,steps,episodes,terminated,new_state_loss,fit_loss,seconds\n")
-        echo = _echo(args)
-
-        def report(r):
-            log.write(f"{r.round},{r.beta:g},{r.steps},{r.episodes},{r.terminated:.4f},{r.new_state_loss:.6g},"
-                      f"{r.fit_loss:.6g},{r.seconds:.2f}\n")
-            log.flush()
-            echo(f"imitation round {r.round + 1}/{args.imitate_rounds}: expert share {r.beta:.2f}, {r.steps:,} steps, "
-                 f"{r.episodes} episodes ({r.terminated:.0%} crashed), loss on new states {r.new_state_loss:.4f}, "
-                 f"after fit {r.fit_loss:.4f} ({r.seconds:.0f} s)")
-
-        with log:
-            rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds,
-                                                                  action_weights=args.imitate_weights),
-                             seed=args.seed, report=report)
-    finally:
-        envs.close()
-    steps, seconds = sum(r.steps for r in rounds), sum(r.seconds for r in rounds)
-    state = RunState(seed=args.seed, agent=agent.state_dict(), env_id=args.env, observation_space=obs_space,
-                     action_space=act_space, train_seconds=seconds)
-    # the imitation's own driver, before RL touches it (drivesim eval --checkpoint RUN/imitation.pt)
-    write_run_checkpoint(out / "imitation.pt", args.algo, args.env, env_kwargs, cfg, agent,
-                         {**state.counters(), "imitation_steps": steps},
-                         {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver"})
-    echo(f"imitation: {steps:,} labelled steps in {seconds:.0f} s (its driver: {out / 'imitation.pt'}); RL follows")
-    return state, cfg, None
-
-
-def _teacher(spec: str, env_id: str, env_kwargs: dict):
-    """--imitate-teacher: ``expert(obs, episode_start)``, the mean deterministic action of the
-    checkpoints in ``spec`` (comma-separated), each checked against the run's env."""
-    import numpy as np
-
-    import agents
-    from drivesim.config import readings_mismatch
-    from drivesim_cli.checkpoints import resolve_checkpoint
-
-    env = make_env(env_id, env_kwargs)
-    policies = []
-    try:
-        for name in [x.strip() for x in spec.split(",")]:
-            try:
-                policy = agents.load_policy(resolve_checkpoint(name)) if name else None
-                if policy is None:
-                    raise ValueError("an empty checkpoint name")
-                agents.check_compatible(policy, env, env_id)
-            except (CLIError, agents.CheckpointError, OSError, ValueError) as err:
-                raise CLIError(f"--imitate-teacher {name!r}: {str(err).split(': ', 1)[-1]}") from None
-            problem = readings_mismatch(policy.env_kwargs or {}, env.unwrapped.config)
-            if problem:
-                raise CLIError(f"--imitate-teacher {name!r} was {problem}: the run's --env-kwargs must give its readings")
-            policies.append(policy)
-    finally:
-        env.close()
-
-    def expert(obs, episode_start):
-        return np.mean([p.batch(obs) for p in policies], axis=0).astype(np.float32)
-
-    return expert
-
-
-def _labelled_env(env_id: str, env_kwargs: dict):
-    """A worker's env for --imitate with async vectorization: it gives the reference driver's
-    action in info, as DAgger's label (drivesim.driver.ExpertLabels)."""
-    from agents.rollout import make_env
-    from drivesim.driver import ExpertLabels
-
-    return ExpertLabels(make_env(env_id, env_kwargs))
 
 
 def _echo(args):
