@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The recipe of the shipped `pretrained-robust` driver (drivesim_cli/pretrained/README.md), as one command:
+#
+#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; about 65 minutes on 2 cores
+#
+# 1. five DAgger students of the reference driver (seeds 0-4), JOBS at a time (default 2: one a core);
+# 2. one student of their mean action (--imitate-teacher, seed 1): OUT/driver/imitation.pt is the driver.
+# Each run's log is OUT/<run>.log. IMITATE_STEPS and IMITATE_ROUNDS (default 1000000 and 10) shrink it
+# for a try; the shipped driver is the default's.
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+
+OUT=${1:-runs/robust}
+export OUT
+export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-10}
+export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
+JOBS=${JOBS:-2}
+export WORLD='{"randomize": {"base": "full", "track_scale": [0.6, 1.2]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "track_generator": {"random": 3, "switchback": 1}}'
+
+if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
+    echo "train_robust_driver: $OUT is not empty; give a new directory" >&2
+    exit 2
+fi
+mkdir -p "$OUT"
+
+# one DAgger run: imitate SEED NAME [--imitate-teacher CKPTS]
+imitate() {
+    local seed=$1 name=$2
+    shift 2
+    local start=$SECONDS
+    echo "train_robust_driver: $name (seed $seed) started; its log: $OUT/$name.log" >&2
+    if ! "$DRIVESIM" train --env drivesim/RandomTrack-v0 --algo hybrid --seed "$seed" --steps 1024 \
+        --config drivesim_cli/pretrained/robust-config.toml --env-kwargs "$WORLD" \
+        --imitate "$IMITATE_STEPS" --imitate-rounds "$IMITATE_ROUNDS" "$@" \
+        --no-progress --no-tensorboard --out "$OUT/$name" > "$OUT/$name.log" 2>&1; then
+        echo "train_robust_driver: $name failed; the end of $OUT/$name.log:" >&2
+        tail -n 5 "$OUT/$name.log" >&2
+        return 1
+    fi
+    echo "train_robust_driver: $name done in $((SECONDS - start)) s" >&2
+}
+export -f imitate
+
+start=$SECONDS
+if ! printf '%s\n' 0 1 2 3 4 | xargs -P "$JOBS" -I{} bash -c 'imitate {} teacher-seed{}'; then
+    echo "train_robust_driver: a teacher failed (above); the distillation needs all five" >&2
+    exit 1
+fi
+teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," 0 1 2 3 4)
+imitate 1 driver --imitate-teacher "${teachers%,}"
+echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
+echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true}'" >&2

@@ -1,0 +1,39 @@
+"""scripts/train_robust_driver.sh, the shipped robust driver's recipe as one command, on a tiny
+budget: five teachers (seeds 0-4), then the student of their mean action (seed 1)."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "train_robust_driver.sh"
+
+
+def run(out: Path, **env):
+    env = {**os.environ, "DRIVESIM": str(Path(sys.executable).parent / "drivesim"), "JOBS": "2", **env}
+    return subprocess.run(["bash", str(SCRIPT), str(out)], capture_output=True, text=True, env=env, timeout=600)
+
+
+def test_the_recipe_distils_five_teachers_into_one_driver_and_keeps_a_used_directory(tmp_path):
+    import agents
+
+    done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2")
+    assert done.returncode == 0, done.stderr
+    teachers = [tmp_path / "robust" / f"teacher-seed{s}" / "imitation.pt" for s in range(5)]
+    assert [agents.load_checkpoint(t)["counters"]["seed"] for t in teachers] == [0, 1, 2, 3, 4]
+    driver = agents.load_checkpoint(tmp_path / "robust" / "driver" / "imitation.pt")
+    assert driver["counters"]["seed"] == 1 and driver["counters"]["imitation_steps"] == 2048
+    assert driver["collector"]["imitation_teacher"] == ",".join(map(str, teachers))
+    assert driver["env_kwargs"]["track_generator"] == {"random": 3, "switchback": 1}
+    assert "driver/imitation.pt in" in done.stderr
+
+    again = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2")
+    assert again.returncode == 2 and "is not empty" in again.stderr
+
+
+def test_a_failed_teacher_stops_the_recipe_before_the_distillation(tmp_path):
+    done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="0")
+    assert done.returncode == 1
+    assert "teacher-seed0 failed" in done.stderr and "--imitate-rounds > 0" in done.stderr
+    assert "the distillation needs all five" in done.stderr and not (tmp_path / "robust" / "driver").exists()
