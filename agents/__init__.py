@@ -12,9 +12,9 @@ Envs are chosen by Gymnasium id only; this package never imports drivesim or sce
 
 from .checkpoint import CheckpointError, check_compatible, load_checkpoint
 from .config import ALGORITHMS, ConfigError, make_config, resolve_config
-from .evaluate import DeterministicPolicy, evaluate, load_policy
+from .evaluate import DeterministicPolicy, MeanPolicy, evaluate, load_policy
 from .train import Budget, DivergenceError, RunState, TrainResult, TrainState, resume, resumed_config, train
 
-__all__ = ["ALGORITHMS", "Budget", "CheckpointError", "ConfigError", "DeterministicPolicy", "DivergenceError", "RunState",
+__all__ = ["ALGORITHMS", "Budget", "CheckpointError", "ConfigError", "DeterministicPolicy", "DivergenceError", "MeanPolicy", "RunState",
            "TrainResult", "TrainState", "check_compatible", "evaluate", "load_checkpoint", "load_policy", "make_config",
            "resolve_config", "resume", "resumed_config", "train"]

@@ -57,6 +57,20 @@ class DeterministicPolicy:
         return f"DeterministicPolicy(algo={self.algo!r}, env_id={self.env_id!r}, observation_space={self.observation_space}, action_space={self.action_space})"
 
 
+class MeanPolicy:
+    """An ensemble driven as one policy: the mean of its members' deterministic actions
+    (``policy(obs)`` for one observation, ``policy.batch(obs)`` for a batch), float32."""
+
+    def __init__(self, members: list[DeterministicPolicy]):
+        self.members = list(members)
+
+    def batch(self, obs: np.ndarray) -> np.ndarray:
+        return np.mean([p.batch(obs) for p in self.members], axis=0).astype(np.float32)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.batch(np.asarray(obs, np.float32).reshape(1, -1))[0]
+
+
 def load_policy(path: str | Path) -> DeterministicPolicy:
     """Load the deterministic policy of a checkpoint (file, or a run directory holding
     checkpoint.pt). Never executes code from the file; raises CheckpointError."""

@@ -31,7 +31,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # the worker processes are the parallelism
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -49,45 +48,31 @@ class CheckpointDriver:
     """A driver factory (picklable, for worker processes): the deterministic policy of an
     ``agents`` checkpoint (a file, a run directory or a shipped name such as ``pretrained-robust``),
     checked against the env. Several, comma-separated, drive as one: the mean of their
-    deterministic actions (an ensemble, as ``drivesim train --imitate-teacher`` distils)."""
+    deterministic actions (``agents.MeanPolicy``, the ensemble ``drivesim train --imitate-teacher`` distils)."""
 
     def __init__(self, checkpoint: str):
         self.checkpoint = checkpoint
-        self.names = [x.strip() for x in checkpoint.split(",")]
-        self._policy = None
+        self._members = None
 
     def paths(self) -> list[Path]:
-        from drivesim_cli import CLIError
-        from drivesim_cli.checkpoints import resolve_checkpoint
+        from drivesim_cli.checkpoints import resolve_checkpoint, split_checkpoints
 
-        if not all(self.names):
-            raise CLIError(f"--checkpoint {self.checkpoint!r} names an empty checkpoint")
-        return [Path(resolve_checkpoint(name)) for name in self.names]
+        return [Path(resolve_checkpoint(name)) for name in split_checkpoints(self.checkpoint, "--checkpoint")]
 
     def __call__(self, env):
-        if self._policy is None:
+        import agents
+        from drivesim_cli.checkpoints import split_checkpoints
+
+        if self._members is None:
             import torch
 
-            import agents
-
             torch.set_num_threads(1)
-            policies = [agents.load_policy(path) for path in self.paths()]
-            for name, policy in zip(self.names, policies):
+            self._members = [agents.load_policy(path) for path in self.paths()]
+            for policy in self._members:
                 agents.check_compatible(policy, env, "drivesim/Track-v0")
-            self._policy = policies[0] if len(policies) == 1 else MeanPolicy(policies)
-        for name, policy in zip(self.names, getattr(self._policy, "members", [self._policy])):
+        for name, policy in zip(split_checkpoints(self.checkpoint, "--checkpoint"), self._members):
             _check_readings(name, policy.env_kwargs, env)
-        return self._policy
-
-
-class MeanPolicy:
-    """policy(obs) -> the mean of several deterministic policies' actions."""
-
-    def __init__(self, members: list):
-        self.members = members
-
-    def __call__(self, obs):
-        return np.mean([p(obs) for p in self.members], axis=0).astype(np.float32)
+        return self._members[0] if len(self._members) == 1 else agents.MeanPolicy(self._members)
 
 
 def _check_readings(checkpoint: str, trained_with: dict[str, Any], env) -> None:

@@ -24,3 +24,11 @@ def resolve_checkpoint(name_or_path: str) -> Path:
         names = ", ".join(PRETRAINED)
         raise CLIError(f"--checkpoint {name_or_path!r}: no such file or directory (shipped checkpoints: {names})")
     return path
+
+
+def split_checkpoints(spec: str, option: str) -> list[str]:
+    """The checkpoint names of a comma-separated list (an ensemble); an empty one is refused, named by ``option``."""
+    names = [x.strip() for x in spec.split(",")]
+    if not all(names):
+        raise CLIError(f"{option} {spec!r} names an empty checkpoint")
+    return names

@@ -99,20 +99,16 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
 def ensemble_teacher(spec: str, env_id: str, env_kwargs: dict):
     """--imitate-teacher: ``expert(obs, episode_start)``, the mean deterministic action of the
     checkpoints in ``spec`` (comma-separated), each checked against the run's env."""
-    import numpy as np
-
     import agents
     from drivesim.config import readings_mismatch
-    from drivesim_cli.checkpoints import resolve_checkpoint
+    from drivesim_cli.checkpoints import resolve_checkpoint, split_checkpoints
 
     env = make_env(env_id, env_kwargs)
     policies = []
     try:
-        for name in [x.strip() for x in spec.split(",")]:
+        for name in split_checkpoints(spec, "--imitate-teacher"):
             try:
-                policy = agents.load_policy(resolve_checkpoint(name)) if name else None
-                if policy is None:
-                    raise ValueError("an empty checkpoint name")
+                policy = agents.load_policy(resolve_checkpoint(name))
                 agents.check_compatible(policy, env, env_id)
             except (CLIError, agents.CheckpointError, OSError, ValueError) as err:
                 raise CLIError(f"--imitate-teacher {name!r}: {str(err).split(': ', 1)[-1]}") from None
@@ -122,11 +118,8 @@ def ensemble_teacher(spec: str, env_id: str, env_kwargs: dict):
             policies.append(policy)
     finally:
         env.close()
-
-    def expert(obs, episode_start):
-        return np.mean([p.batch(obs) for p in policies], axis=0).astype(np.float32)
-
-    return expert
+    ensemble = agents.MeanPolicy(policies)
+    return lambda obs, episode_start: ensemble.batch(obs)
 
 
 def _labelled_env(env_id: str, env_kwargs: dict):

@@ -58,14 +58,21 @@ def test_an_ensemble_of_checkpoints_drives_their_mean_action_and_refuses_a_membe
     monkeypatch.syspath_prepend(str(ROOT / "bench"))
     import robust_driver
 
-    mean = robust_driver.MeanPolicy([lambda obs: np.array([1.0, -1.0]), lambda obs: np.array([0.0, 0.5])])
-    assert np.allclose(mean(None), [0.5, -0.25])
+    class Fixed:  # a member whose action is always ``action``
+        def __init__(self, action):
+            self.action = np.array([action])
+
+        def batch(self, obs):
+            return np.repeat(self.action, len(obs), axis=0)
+
+    mean = agents.MeanPolicy([Fixed([1.0, -1.0]), Fixed([0.0, 0.5])])
+    assert np.allclose(mean(np.zeros(3)), [0.5, -0.25]) and np.allclose(mean.batch(np.zeros((2, 3))), [[0.5, -0.25]] * 2)
     env = gym.make("drivesim/Track-v0")
     try:
         obs, _ = env.reset(seed=0)
         single = robust_driver.CheckpointDriver("pretrained")(env)
         twice = robust_driver.CheckpointDriver("pretrained, pretrained")(env)
-        assert isinstance(twice, robust_driver.MeanPolicy) and len(twice.members) == 2
+        assert isinstance(twice, agents.MeanPolicy) and len(twice.members) == 2
         assert np.allclose(twice(obs), single(obs), atol=1e-6)
         with pytest.raises(agents.CheckpointError):  # pretrained-robust reads more than this env gives
             robust_driver.CheckpointDriver("pretrained,pretrained-robust")(env)
