@@ -22,6 +22,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 | `traffic`           | count         | traffic cars spread around the track                          |
 | `traffic_speed`     | m/s           | each traffic car's desired speed                              |
 | `traffic_behaviour` | weights       | behaviour mix, e.g. ``{calm = 3, aggressive = 1}``            |
+| `stopped_in_lane`   | probability   | a ``stopped`` car stands in the road, beside a free 5 m lane, not on the shoulder |
 
 The presets, and the real conditions they stand for:
 
@@ -38,7 +39,7 @@ The presets, and the real conditions they stand for:
 | `traffic_speed`   | 10 - 15 m/s   | 8 - 20 m/s     | the cars' desired speeds: 36-54 km/h, a town road; full 29-72 km/h |
 | `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; now and then a car broken down on the shoulder |
 
-``track_scale`` (:mod:`drivesim.resize`) is in neither preset (so their draws are unchanged); a training table adds it
+``track_scale`` (:mod:`drivesim.resize`) and ``stopped_in_lane`` are in neither preset (so their draws are unchanged); a training table adds them
 (``{"base": "full", "track_scale": [1, 2]}``): generated tracks are 0.5-1 km round with bends
 of 12 m radius and more, where nothing is learnt above about 25 m/s; enlarged, they hold the
 long fast sweeps of a circuit like the builtin ``flow`` (2.4 km, laps at 34 m/s); shrunk
@@ -55,7 +56,8 @@ the same conditions on the same held-out track, and different tracks get differe
 
 Traffic cars (see :mod:`drivesim.traffic`) replace the track's own traffic for the episode;
 they are spread round the track clear of the start, in the middle half of the road, and a
-``stopped`` car stands on the shoulder. The traffic model does not steer round boxes, so when
+``stopped`` car stands on the shoulder (or, with ``stopped_in_lane``, now and then in the road,
+placed as a box is: on a road too narrow for it and a free lane, on the shoulder). The traffic model does not steer round boxes, so when
 a table randomises both obstacles and traffic, each episode draws one of the two (even odds):
 with both, traffic queued behind the boxes and the reference driver lapped 20-45 % of the
 held-out tracks cleanly; with one or the other it laps them (see the README).
@@ -80,6 +82,8 @@ __all__ = ["Randomization", "WorldDraw", "PRESETS", "BEHAVIOURS", "PASSING_LANE"
 BEHAVIOURS = ("calm", "aggressive", "stopped")
 #: a randomised obstacle always leaves a free lane this wide beside it, metres
 PASSING_LANE = 5.0
+#: the width of a traffic car (the traffic model's default), for placing a stopped one in the road
+STOPPED_CAR_WIDTH = 1.8
 #: no obstacle or traffic car is placed from this far behind the start to this far ahead, metres
 START_CLEAR_BEHIND = 15.0
 START_CLEAR_AHEAD = 40.0
@@ -113,6 +117,7 @@ _BOUNDS: dict[str, tuple[bool, float, bool, float]] = {
     "obstacle_size": (False, 0.0, True, 5.0),
     "traffic": (True, 0, False, 32),
     "traffic_speed": (False, 0.0, False, 40.0),
+    "stopped_in_lane": (False, 0.0, False, 1.0),
 }
 #: the env settings a randomisation replaces (they may not be set as keywords as well)
 OVERRIDES = {"friction": "friction", "sensor_noise": "sensor_noise", "sensor_dropout": "sensor_dropout",
@@ -183,6 +188,7 @@ class Randomization:
     traffic: tuple[int, int] | None = None
     traffic_speed: tuple[float, float] | None = None
     traffic_behaviour: tuple[tuple[str, float], ...] | None = None
+    stopped_in_lane: tuple[float, float] | None = None
 
     @classmethod
     def parse(cls, value: Any) -> "Randomization":
@@ -222,7 +228,7 @@ class Randomization:
     def active(self) -> bool:
         """Whether anything is drawn at all (``"none"`` draws nothing)."""
         return any(getattr(self, f.name) is not None for f in fields(self)
-                   if f.name not in ("name", "obstacle_size"))
+                   if f.name not in ("name", "obstacle_size", "stopped_in_lane"))  # these two only shape other draws
 
     def overridden_settings(self) -> set[str]:
         """The env keywords whose value this randomisation replaces at every reset."""
@@ -278,12 +284,24 @@ class Randomization:
             car = {"s": round(s, 3), "offset": round(float(rng.uniform(-room, room)), 3)}
             cruise = round(float(rng.uniform(*speed)), 3)
             car["behaviour"] = names[int(rng.choice(len(names), p=weights))]
-            if car["behaviour"] == "stopped":  # broken down on the shoulder, its preset's speed 0
-                car["offset"] = round(math.copysign(max(0.0, track.half_width - 1.25), car["offset"]), 3)
+            if car["behaviour"] == "stopped":  # broken down, its preset's speed 0: on the shoulder or in the road
+                car["offset"] = round(self._stopped_offset(rng, track, car["offset"]), 3)
             else:
                 car["desired_speed"] = cruise
             cars.append(car)
         return cars
+
+    def _stopped_offset(self, rng: np.random.Generator, track: Track, drawn: float) -> float:
+        """Where a stopped car stands across the road, on the side of its ``drawn`` offset: on the
+        shoulder, or (``stopped_in_lane``, and only then drawing) in the road like a box, with
+        :data:`PASSING_LANE` free on its other side."""
+        shoulder = math.copysign(max(0.0, track.half_width - 1.25), drawn)
+        if self.stopped_in_lane is None or rng.random() >= rng.uniform(*self.stopped_in_lane):
+            return shoulder
+        half = STOPPED_CAR_WIDTH / 2
+        lo = max(0.0, PASSING_LANE + half - track.half_width)
+        hi = track.half_width - half - 0.3  # as far out as the traffic model lets a car stand
+        return shoulder if lo > hi else math.copysign(float(rng.uniform(lo, hi)), drawn)
 
 
 @dataclass

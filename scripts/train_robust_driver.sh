@@ -15,7 +15,8 @@ export OUT
 export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-10}
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
-export WORLD='{"randomize": {"base": "full", "track_scale": [0.6, 1.2]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "track_generator": {"random": 3, "switchback": 1}}'
+# WORLD (the --env-kwargs of every run) may be given to try another world
+export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "track_generator": {"random": 3, "switchback": 1}}'}
 
 if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
     echo "train_robust_driver: $OUT is not empty; give a new directory" >&2

@@ -216,6 +216,44 @@ def test_a_stopped_car_stands_on_the_shoulder():
     assert all("desired_speed" not in c for c in info["randomization"]["traffic"])
 
 
+def test_stopped_in_lane_puts_some_stopped_cars_in_the_road_beside_a_free_lane():
+    table = {"traffic": 3, "traffic_behaviour": "stopped", "stopped_in_lane": 0.5}
+    env = gym.make("drivesim/Track-v0", track="oval", randomize=table)
+    half = env.unwrapped.track.half_width
+    in_road = on_shoulder = 0
+    for seed in range(20):
+        _, info = env.reset(seed=seed)
+        for car in info["randomization"]["traffic"]:
+            off = abs(car["offset"])
+            if off == pytest.approx(half - 1.25):
+                on_shoulder += 1
+            else:  # in the road: a 5 m lane free on its other side, inside the traffic model's limit
+                assert half - (off - 0.9) >= PASSING_LANE - 1e-6 or half + (off - 0.9) >= PASSING_LANE
+                assert off <= half - 0.9 - 0.3 + 1e-6
+                in_road += 1
+    assert 0.3 < in_road / (in_road + on_shoulder) < 0.7
+    assert env.unwrapped.fleet.n == 3 and np.all(env.unwrapped.fleet.speed == 0.0)
+    # off by default: the full preset's draws (and so its held-out sets) are unchanged by the key's existence
+    assert Randomization.parse("full").stopped_in_lane is None
+    assert not Randomization.parse({"stopped_in_lane": 1.0}).active  # it only shapes traffic's draws
+    with pytest.raises(ValueError, match=r"randomize.stopped_in_lane.*must lie in \[0, 1\]"):
+        gym.make("drivesim/Track-v0", randomize={"traffic": 1, "stopped_in_lane": 1.5})
+
+
+def test_a_stopped_car_in_the_road_is_passed_by_the_reference_driver():
+    env = gym.make("drivesim/Track-v0", track="oval", max_steps=1500,
+                   randomize={"traffic": 2, "traffic_behaviour": "stopped", "stopped_in_lane": 1.0})
+    _, info = env.reset(seed=1)
+    half = env.unwrapped.track.half_width
+    assert all(abs(c["offset"]) < half - 1.25 - 0.5 for c in info["randomization"]["traffic"])
+    driver = drivesim.ReferenceDriver(env)
+    obs, done = None, False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(driver(obs))
+        done = terminated or truncated or info["laps"] >= 1
+    assert info["laps"] == 1 and info["collisions"] == 0
+
+
 def test_an_episode_has_obstacles_or_traffic_not_both():
     env = gym.make("drivesim/RandomTrack-v0", randomize={"base": "full", "obstacles": [2, 3], "traffic": [2, 3]})
     kinds = set()
