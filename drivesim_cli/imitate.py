@@ -60,6 +60,16 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                 drivers[i].reset()
             return np.stack([d() for d in drivers]).astype(np.float32)
 
+    def save(path: Path, rounds) -> RunState:
+        """The student as it is now, after ``rounds``, written (atomically) to ``path``."""
+        steps, seconds = sum(r.steps for r in rounds), sum(r.seconds for r in rounds)
+        state = RunState(seed=args.seed, agent=agent.state_dict(), env_id=args.env, observation_space=obs_space,
+                         action_space=act_space, train_seconds=seconds)
+        write_run_checkpoint(path, args.algo, args.env, env_kwargs, cfg, agent,
+                             {**state.counters(), "imitation_steps": steps},
+                             {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver"})
+        return state
+
     try:
         obs_space, act_space = envs.single_observation_space, envs.single_action_space
         agent = make_agent(args.algo, cfg, obs_space, act_space)
@@ -71,13 +81,18 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         log = (out / "imitation.csv").open("w")
         log.write("round,beta,steps,episodes,terminated,new_state_loss,fit_loss,seconds\n")
 
+        done: list = []
+
         def report(r):
+            done.append(r)
             log.write(f"{r.round},{r.beta:g},{r.steps},{r.episodes},{r.terminated:.4f},{r.new_state_loss:.6g},"
                       f"{r.fit_loss:.6g},{r.seconds:.2f}\n")
             log.flush()
             echo(f"imitation round {r.round + 1}/{args.imitate_rounds}: expert share {r.beta:.2f}, {r.steps:,} steps, "
                  f"{r.episodes} episodes ({r.terminated:.0%} crashed), loss on new states {r.new_state_loss:.4f}, "
                  f"after fit {r.fit_loss:.4f} ({r.seconds:.0f} s)")
+            if args.imitate_keep_rounds:  # the student as this round left it (its budget: the rounds so far)
+                save(out / f"imitation-round{r.round + 1}.pt", done)
 
         with log:
             rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds,
@@ -85,13 +100,9 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                              seed=args.seed, report=report)
     finally:
         envs.close()
-    steps, seconds = sum(r.steps for r in rounds), sum(r.seconds for r in rounds)
-    state = RunState(seed=args.seed, agent=agent.state_dict(), env_id=args.env, observation_space=obs_space,
-                     action_space=act_space, train_seconds=seconds)
     # the imitation's own driver, before RL touches it (drivesim eval --checkpoint RUN/imitation.pt)
-    write_run_checkpoint(out / "imitation.pt", args.algo, args.env, env_kwargs, cfg, agent,
-                         {**state.counters(), "imitation_steps": steps},
-                         {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver"})
+    state = save(out / "imitation.pt", rounds)
+    steps, seconds = sum(r.steps for r in rounds), sum(r.seconds for r in rounds)
     echo(f"imitation: {steps:,} labelled steps in {seconds:.0f} s (its driver: {out / 'imitation.pt'}); RL follows")
     return state, cfg, None
 

@@ -90,6 +90,9 @@ def add_train_parser(sub) -> None:
                    help="--imitate's labels are the mean deterministic action of these checkpoints (on the run's own "
                         "observations, which must be theirs) instead of the reference driver's: several students "
                         "distilled into one network")
+    p.add_argument("--imitate-keep-rounds", action="store_true",
+                   help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
+                        "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
 
@@ -125,8 +128,9 @@ def run_train(args) -> int:
         raise CLIError("the budget (--steps or --episodes) must be positive")
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
-    if (args.imitate_weights is not None or args.imitate_teacher) and not args.imitate:
-        raise CLIError("--imitate-weights and --imitate-teacher apply to --imitate's fit: give --imitate STEPS")
+    if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds) and not args.imitate:
+        raise CLIError("--imitate-weights, --imitate-teacher and --imitate-keep-rounds apply to --imitate's fit: "
+                       "give --imitate STEPS")
     if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
         raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
                        f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")

@@ -210,12 +210,41 @@ def test_drivesim_train_imitate_teacher_distils_checkpoints_into_one_student(tmp
     assert code == 2 and "trained with ray_layout='uniform'" in err, err
 
 
+def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first_rounds(tmp_path, capsys):
+    """--imitate-keep-rounds: imitation-round<K>.pt after every round; rounds 1-K of a run are a
+    K-round run of the same steps per round, to the bit, so one run gives the budget curve."""
+    from cli_run import TINY, run
+
+    def train(out, steps, rounds, *extra):
+        code, _, err = run(capsys, "train", "--env", "drivesim/Track-v0", "--algo", "ppo", "--steps", "64", "--out",
+                           str(out), "--env-kwargs", '{"track": "oval", "max_steps": 300}', "--imitate", str(steps),
+                           "--imitate-rounds", str(rounds), *extra, *TINY)
+        assert code == 0, err
+
+    train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
+    train(tmp_path / "short", 2000, 2)
+    kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
+    assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
+    assert not list((tmp_path / "short").glob("imitation-round*.pt"))  # off by default
+
+    def weights(path):
+        return agents.load_checkpoint(path)["agent"]["actor"]
+
+    round2, short = weights(tmp_path / "long" / "imitation-round2.pt"), weights(tmp_path / "short" / "imitation.pt")
+    assert all(torch.equal(round2[k], short[k]) for k in short)
+    round3, final = weights(tmp_path / "long" / "imitation-round3.pt"), weights(tmp_path / "long" / "imitation.pt")
+    assert all(torch.equal(round3[k], final[k]) for k in final)
+    assert not all(torch.equal(round2[k], round3[k]) for k in final)
+    assert agents.load_checkpoint(tmp_path / "long" / "imitation-round2.pt")["counters"]["imitation_steps"] == 2000
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--env", "CartPole-v1", "--imitate", "100"], "single-car drivesim env"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "-5"], "--imitate must be >= 0"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-rounds", "0"], "--imitate-rounds"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-weights", "10,1"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-teacher", "pretrained-robust"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-keep-rounds"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "10,x"], "numbers separated by commas"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "0,0"], "not all 0"),
 ])
