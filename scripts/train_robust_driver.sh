@@ -6,7 +6,8 @@
 # 1. five DAgger students of the reference driver (seeds 0-4), JOBS at a time (default 2: one a core);
 # 2. one student of their mean action (--imitate-teacher, seed 1): OUT/driver/imitation.pt is the driver.
 # Each run's log is OUT/<run>.log. IMITATE_STEPS and IMITATE_ROUNDS (default 1000000 and 10) shrink it
-# for a try; the shipped driver is the default's.
+# for a try; the shipped driver is the default's. TRAIN_ARGS are added to every run (e.g.
+# "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -15,6 +16,7 @@ export OUT
 export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-10}
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
+export TRAIN_ARGS=${TRAIN_ARGS:-}
 # WORLD (the --env-kwargs of every run) may be given to try another world
 export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "track_generator": {"random": 3, "switchback": 1}}'}
 
@@ -32,7 +34,7 @@ imitate() {
     echo "train_robust_driver: $name (seed $seed) started; its log: $OUT/$name.log" >&2
     if ! "$DRIVESIM" train --env drivesim/RandomTrack-v0 --algo hybrid --seed "$seed" --steps 1024 \
         --config drivesim_cli/pretrained/robust-config.toml --env-kwargs "$WORLD" \
-        --imitate "$IMITATE_STEPS" --imitate-rounds "$IMITATE_ROUNDS" "$@" \
+        --imitate "$IMITATE_STEPS" --imitate-rounds "$IMITATE_ROUNDS" $TRAIN_ARGS "$@" \
         --no-progress --no-tensorboard --out "$OUT/$name" > "$OUT/$name.log" 2>&1; then
         echo "train_robust_driver: $name failed; the end of $OUT/$name.log:" >&2
         tail -n 5 "$OUT/$name.log" >&2
