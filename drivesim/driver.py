@@ -39,14 +39,21 @@ class ReferenceDriver:
         brake_accel: fraction of it used when braking for a corner.
         max_speed: speed cap, m/s.
         lookahead: ``(base m, s, min m, max m)``: lookahead = clip(base + s * speed, min, max).
+        obstacle_margin: wanted gap between the car's side and a box it steers round, m.
+        pass_gap: wanted gap between the car's side and a car it passes, m.
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
     """
 
     def __init__(self, env, lat_accel: float = 0.75, brake_accel: float = 0.55, max_speed: float = 40.0,
-                 lookahead: tuple[float, float, float, float] = (3.0, 0.45, 5.0, 22.0)):
+                 lookahead: tuple[float, float, float, float] = (3.0, 0.45, 5.0, 22.0), obstacle_margin: float = 1.5,
+                 pass_gap: float = 1.6):
+        for name, value in (("obstacle_margin", obstacle_margin), ("pass_gap", pass_gap)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"ReferenceDriver: {name}={value!r} must be a number of metres >= 0")
         self.env = env
+        self.obstacle_margin = float(obstacle_margin)
         self.lat_accel = lat_accel
         self.brake_accel = brake_accel
         self.max_speed = max_speed
@@ -55,7 +62,7 @@ class ReferenceDriver:
         self._obstacles: list | None = None
         self._friction: float | None = None
         self._idx = None
-        self._traffic = _TrafficPlanner()
+        self._traffic = _TrafficPlanner(side_gap=float(pass_gap))
 
     @property
     def _sim(self):
@@ -77,8 +84,7 @@ class ReferenceDriver:
         L = track.length
         offset = np.zeros(n)
         hw = track.half_width
-        margin = 1.5  # wanted gap between the car's side and an obstacle, m
-        need = car.width / 2 + margin
+        need = car.width / 2 + self.obstacle_margin
         for ob in self._obstacles:
             corners = ob.corners()
             ss, ls = [], []
@@ -250,11 +256,11 @@ class _TrafficPlanner:
     the planned path, and ``(gap, closing speed, its speed, edging out)`` to the car it follows (or
     None; edging out: it is the car being passed, still partly in the way)."""
 
-    side_gap = 1.6  # wanted gap between the car's side and the car it passes, m
     shift_rate = 2.5  # how fast it moves across, m/s
     headway = 2.0  # a passing lane must be clear this many seconds of closing speed ahead
 
-    def __init__(self) -> None:
+    def __init__(self, side_gap: float = 1.6) -> None:
+        self.side_gap = side_gap  # wanted gap between the car's side and the car it passes, m
         self.reset()
 
     def reset(self) -> None:

@@ -22,6 +22,17 @@ def action_weights(text: str) -> tuple[float, ...]:
     return values
 
 
+def margins(text: str) -> tuple[float, float]:
+    """argparse type: BOX,CAR, two gaps in metres, each >= 0."""
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected BOX,CAR in metres, got {text!r}") from None
+    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected two gaps in metres >= 0 (BOX,CAR), got {text!r}")
+    return values
+
+
 #: the envs whose reference driver --imitate can follow (MultiCar's cars are not single envs)
 IMITABLE = ("drivesim/Track-v0", "drivesim/RandomTrack-v0")
 
@@ -44,16 +55,18 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
 
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
+    # the reference driver's margins in its labels (--imitate-margins; by default as it drives)
+    expert_kwargs = {} if args.imitate_margins is None else dict(zip(("obstacle_margin", "pass_gap"), args.imitate_margins))
     if args.imitate_teacher:  # students' mean action: needs no view of the env's state, any vectorization
         expert = ensemble_teacher(args.imitate_teacher, args.env, env_kwargs)
         envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
     elif cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
-        envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs)] * cfg.num_envs,
+        envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs, expert_kwargs)] * cfg.num_envs,
                                          autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
         expert = None
     else:
         envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
-        drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
+        drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e), **expert_kwargs) for e in envs.envs]
 
         def expert(obs, episode_start):
             for i in np.flatnonzero(episode_start):
@@ -67,7 +80,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                          action_space=act_space, train_seconds=seconds)
         write_run_checkpoint(path, args.algo, args.env, env_kwargs, cfg, agent,
                              {**state.counters(), "imitation_steps": steps},
-                             {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver"})
+                             {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver",
+                              **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {})})
         return state
 
     try:
@@ -133,10 +147,10 @@ def ensemble_teacher(spec: str, env_id: str, env_kwargs: dict):
     return lambda obs, episode_start: ensemble.batch(obs)
 
 
-def _labelled_env(env_id: str, env_kwargs: dict):
+def _labelled_env(env_id: str, env_kwargs: dict, expert_kwargs: dict):
     """A worker's env for --imitate with async vectorization: it gives the reference driver's
     action in info, as DAgger's label (drivesim.driver.ExpertLabels)."""
     from agents.rollout import make_env
     from drivesim.driver import ExpertLabels
 
-    return ExpertLabels(make_env(env_id, env_kwargs))
+    return ExpertLabels(make_env(env_id, env_kwargs), **expert_kwargs)

@@ -10,7 +10,7 @@ from pathlib import Path
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
-from drivesim_cli.imitate import IMITABLE, action_weights, imitation_state
+from drivesim_cli.imitate import IMITABLE, action_weights, imitation_state, margins
 from drivesim_cli.checks import seed as seed_type
 from drivesim_cli.ray_support import add_ray_arguments, check_workers, session
 
@@ -90,6 +90,9 @@ def add_train_parser(sub) -> None:
                    help="--imitate's labels are the mean deterministic action of these checkpoints (on the run's own "
                         "observations, which must be theirs) instead of the reference driver's: several students "
                         "distilled into one network")
+    p.add_argument("--imitate-margins", type=margins, default=None, metavar="BOX,CAR",
+                   help="the reference driver's labels keep these gaps, metres, from a box it steers round and a car "
+                        "it passes (default 1.5,1.6, as it drives): wider, for a student that cuts them closer")
     p.add_argument("--imitate-keep-rounds", action="store_true",
                    help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
                         "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
@@ -128,9 +131,13 @@ def run_train(args) -> int:
         raise CLIError("the budget (--steps or --episodes) must be positive")
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
-    if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds) and not args.imitate:
-        raise CLIError("--imitate-weights, --imitate-teacher and --imitate-keep-rounds apply to --imitate's fit: "
-                       "give --imitate STEPS")
+    if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
+            or args.imitate_margins) and not args.imitate:
+        raise CLIError("--imitate-weights, --imitate-teacher, --imitate-margins and --imitate-keep-rounds apply to "
+                       "--imitate's fit: give --imitate STEPS")
+    if args.imitate_teacher and args.imitate_margins:
+        raise CLIError("--imitate-margins shapes the reference driver's labels; --imitate-teacher's labels are "
+                       "checkpoints': give one of them")
     if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
         raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
                        f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")

@@ -222,6 +222,8 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
         assert code == 0, err
 
     train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
+    train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4")  # labels with a wider gap to passed cars
+    assert agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]["imitation_margins"] == [1.5, 2.4]
     train(tmp_path / "short", 2000, 2)
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
@@ -245,6 +247,11 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     (["--env", "drivesim/RandomTrack-v0", "--imitate-weights", "10,1"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-teacher", "pretrained-robust"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-keep-rounds"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-margins", "1.5,2.4"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5"], "BOX,CAR"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5,-1"], "BOX,CAR"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5,2",
+      "--imitate-teacher", "pretrained-robust"], "give one of them"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "10,x"], "numbers separated by commas"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "0,0"], "not all 0"),
 ])

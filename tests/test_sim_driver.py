@@ -74,3 +74,30 @@ def test_reference_driver_recovers_when_reset_is_forgotten():
         obs, _, term, _, info = env.step(driver(obs))
         assert not term
     assert info["progress"] > 150.0
+
+
+def _closest_pass(driver_kwargs, scenario="traffic-stopped-bend"):
+    from scenarios.registry import make
+
+    env = make(scenario)
+    driver = drivesim.ReferenceDriver(env, **driver_kwargs)
+    obs, info = env.reset(seed=0)
+    gap = np.inf
+    while True:
+        obs, _, term, trunc, info = env.step(driver(obs))
+        if info.get("car_gap") is not None:
+            gap = min(gap, info["car_gap"])
+        if info["laps"] >= 1 or term or trunc:
+            return info, gap
+
+
+def test_reference_driver_margins_widen_its_gap_to_a_car_it_passes_and_bad_ones_are_refused():
+    """``pass_gap`` (and ``obstacle_margin``): the gaps its plan keeps, for labels wider than it drives."""
+    usual, usual_gap = _closest_pass({})
+    wide, wide_gap = _closest_pass({"pass_gap": 2.4})
+    assert usual["laps"] == wide["laps"] == 1 and usual["collisions"] == wide["collisions"] == 0
+    assert wide_gap > usual_gap + 0.5, (usual_gap, wide_gap)
+    env = gym.make("drivesim/Track-v0", track="oval")
+    for bad in ({"pass_gap": -1.0}, {"obstacle_margin": float("nan")}, {"obstacle_margin": "2"}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            drivesim.ReferenceDriver(env, **bad)
