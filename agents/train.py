@@ -396,16 +396,34 @@ class _Run:
         self.close_collector()
 
 
+def _compact(obj):
+    """``obj`` with every tensor copied into storage of its own size."""
+    if isinstance(obj, torch.Tensor):
+        return obj.clone()
+    if isinstance(obj, dict):
+        return type(obj)((k, _compact(v)) for k, v in obj.items())
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(_compact(v) for v in obj)
+    return obj
+
+
 def write_run_checkpoint(path: str | Path, algo: str, env_id: str, env_kwargs: dict[str, Any], cfg: CommonConfig, agent,
-                         counters: dict[str, Any], collector: dict[str, Any]) -> Path:
+                         counters: dict[str, Any], collector: dict[str, Any], with_critic: bool = True) -> Path:
     """A run's checkpoint in the format `load_checkpoint`, `RunState.from_checkpoint` and
     `--init-from` read, written atomically; a DivergenceError instead of a non-finite agent
-    (never a NaN checkpoint over a good one)."""
+    (never a NaN checkpoint over a good one). ``with_critic=False`` leaves the critic out (an
+    imitation never trains it: half the file); a run started from it gets a fresh one."""
     check_finite(agent, {}, int(counters["steps"]))
+    state = agent.state_dict()
+    if not with_critic:
+        state.pop("critic", None)
+        # the networks' weights are views of one flat buffer (the fused optimiser's): copied out, only the
+        # actor's are written
+        state = _compact(state)
     return save_checkpoint(path, {
         "algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "config": to_dict(cfg),
         "observation_space": space_spec(agent.observation_space), "action_space": space_spec(agent.action_space),
-        "agent": agent.state_dict(), "counters": counters, "collector": collector,
+        "agent": state, "counters": counters, "collector": collector,
     })
 
 

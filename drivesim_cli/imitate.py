@@ -81,7 +81,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         write_run_checkpoint(path, args.algo, args.env, env_kwargs, cfg, agent,
                              {**state.counters(), "imitation_steps": steps},
                              {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver",
-                              **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {})})
+                              **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {})},
+                             with_critic=False)  # DAgger fits the actor only
         return state
 
     try:

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The recipe of the shipped `pretrained-robust` driver (drivesim_cli/pretrained/README.md), as one command:
 #
-#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; about 65 minutes on 2 cores
+#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; about an hour on 2 cores
 #
 # 1. five DAgger students of the reference driver (seeds 0-4), JOBS at a time (default 2: one a core);
 # 2. one student of their mean action (--imitate-teacher, seed 1): OUT/driver/imitation.pt is the driver.
@@ -18,7 +18,7 @@ export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
 export TRAIN_ARGS=${TRAIN_ARGS:-}
 # WORLD (the --env-kwargs of every run) may be given to try another world
-export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "track_generator": {"random": 3, "switchback": 1}}'}
+export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 3, "switchback": 1}}'}
 
 if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
     echo "train_robust_driver: $OUT is not empty; give a new directory" >&2
@@ -52,4 +52,4 @@ fi
 teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," 0 1 2 3 4)
 imitate 1 driver --imitate-teacher "${teachers%,}"
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
-echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true}'" >&2
+echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true, \"observe_objects\": 4}'" >&2

@@ -165,8 +165,18 @@ def test_drivesim_train_imitate_fits_the_reference_driver_then_trains(tmp_path, 
     assert agents.load_checkpoint(out / "checkpoint.pt")["counters"]["steps"] == 128
     fitted = agents.load_checkpoint(out / "imitation.pt")  # the imitation's driver, before RL
     assert fitted["counters"]["imitation_steps"] == 4000 and fitted["env_kwargs"]["observe_grip"] is True
+    assert "critic" not in fitted["agent"] and "critic" in agents.load_checkpoint(out / "checkpoint.pt")["agent"]
+    assert (out / "imitation.pt").stat().st_size < 0.75 * (out / "checkpoint.pt").stat().st_size  # the actor's weights only
     code, _, err = run(capsys, "eval", "--checkpoint", str(out / "imitation.pt"), "--episodes", "1")
     assert code == 0, err
+    # a run from it trains a fresh critic beside the fitted actor
+    code, _, err = run(capsys, "train", "--env", "drivesim/RandomTrack-v0", "--algo", "hybrid", "--steps", "128",
+                       "--out", str(tmp_path / "tuned"), "--env-kwargs", '{"observe_grip": true, "max_steps": 300}',
+                       "--init-from", str(out / "imitation.pt"), "--set", "critic_warmup=1", *TINY)
+    assert code == 0, err
+    tuned = agents.load_checkpoint(tmp_path / "tuned" / "checkpoint.pt")["agent"]
+    assert "critic" in tuned  # and the actor went on from the fitted one (a few updates away, not a fresh init)
+    assert torch.allclose(tuned["actor"]["body.0.weight"], fitted["agent"]["actor"]["body.0.weight"], atol=0.02)
 
 
 def test_drivesim_train_imitate_teacher_distils_checkpoints_into_one_student(tmp_path, capsys):

@@ -127,6 +127,8 @@ class Agent:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         for name, m in self._modules().items():
+            if name == "critic" and name not in state:
+                continue  # an imitation's checkpoint leaves out the critic it never trained: it stays as initialised
             m.load_state_dict(state[name])
         self.obs_norm.load_state_dict(state["obs_norm"])
         self.reward_scaler.load_state_dict(state["reward_scaler"])
