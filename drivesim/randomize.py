@@ -75,6 +75,7 @@ import numpy as np
 from .config import EnvConfigError
 from .resize import scaled
 from .tracks import Obstacle, Track
+from .traffic import CAR_WIDTH, max_offset
 
 __all__ = ["Randomization", "WorldDraw", "PRESETS", "BEHAVIOURS", "PASSING_LANE", "track_key"]
 
@@ -82,8 +83,6 @@ __all__ = ["Randomization", "WorldDraw", "PRESETS", "BEHAVIOURS", "PASSING_LANE"
 BEHAVIOURS = ("calm", "aggressive", "stopped")
 #: a randomised obstacle always leaves a free lane this wide beside it, metres
 PASSING_LANE = 5.0
-#: the width of a traffic car (the traffic model's default), for placing a stopped one in the road
-STOPPED_CAR_WIDTH = 1.8
 #: no obstacle or traffic car is placed from this far behind the start to this far ahead, metres
 START_CLEAR_BEHIND = 15.0
 START_CLEAR_AHEAD = 40.0
@@ -298,9 +297,8 @@ class Randomization:
         shoulder = math.copysign(max(0.0, track.half_width - 1.25), drawn)
         if self.stopped_in_lane is None or rng.random() >= rng.uniform(*self.stopped_in_lane):
             return shoulder
-        half = STOPPED_CAR_WIDTH / 2
-        lo = max(0.0, PASSING_LANE + half - track.half_width)
-        hi = track.half_width - half - 0.3  # as far out as the traffic model lets a car stand
+        lo = max(0.0, PASSING_LANE + CAR_WIDTH / 2 - track.half_width)
+        hi = max_offset(track)  # as far out as the traffic model lets a car stand
         return shoulder if lo > hi else math.copysign(float(rng.uniform(lo, hi)), drawn)
 
 

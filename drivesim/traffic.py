@@ -38,7 +38,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 __all__ = ["Behaviour", "TrafficCar", "TrafficError", "PRESETS", "DEFAULT_PRESET", "BEHAVIOUR_FIELDS",
-           "parse_traffic", "idm_acceleration", "car_boxes_overlap", "curve_speeds"]
+           "CAR_WIDTH", "max_offset", "parse_traffic", "idm_acceleration", "car_boxes_overlap", "curve_speeds"]
 
 
 class TrafficError(ValueError):
@@ -168,7 +168,16 @@ def _behaviour(src: str, where: str, entry: Mapping[str, Any]) -> tuple[str, Beh
     return name, replace(PRESETS[name], **changes)
 
 
-def parse_traffic(traffic: Any, track, src: str = "traffic", *, car_length: float = 4.5, car_width: float = 1.8,
+#: a traffic car's width, metres (the ego car's default body)
+CAR_WIDTH = 1.8
+
+
+def max_offset(track, car_width: float = CAR_WIDTH) -> float:
+    """How far from the centreline a traffic car's centre may stand, metres (0.3 m inside the wall)."""
+    return track.half_width - car_width / 2 - 0.3
+
+
+def parse_traffic(traffic: Any, track, src: str = "traffic", *, car_length: float = 4.5, car_width: float = CAR_WIDTH,
                   start_pose: tuple[float, float, float] | None = None) -> list[TrafficCar]:
     """Parse and place ``traffic`` (an int N or a list of tables) on ``track``.
 
@@ -180,7 +189,7 @@ def parse_traffic(traffic: Any, track, src: str = "traffic", *, car_length: floa
         return []
     if start_pose is None:
         start_pose = track.start_pose
-    max_off = track.half_width - car_width / 2 - 0.3
+    max_off = max_offset(track, car_width)
     if isinstance(traffic, (int, np.integer)) and not isinstance(traffic, bool):
         cars = _spread(int(traffic), track, src, car_length, start_pose)
     elif isinstance(traffic, (list, tuple)):

@@ -11,24 +11,30 @@ from drivesim_cli import CLIError
 from drivesim_cli.checks import make_env
 
 
+def _numbers(text: str, expected: str) -> tuple[float, ...]:
+    """Comma-separated numbers, else an argparse error naming what was ``expected``."""
+    try:
+        return tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+
+
+def _at_least_zero(values: tuple[float, ...]) -> bool:
+    return all(math.isfinite(v) and v >= 0 for v in values)
+
+
 def action_weights(text: str) -> tuple[float, ...]:
     """argparse type: comma-separated weights, each a number >= 0."""
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected numbers separated by commas, got {text!r}") from None
-    if not all(math.isfinite(v) and v >= 0 for v in values) or not any(v > 0 for v in values):
+    values = _numbers(text, "numbers separated by commas")
+    if not _at_least_zero(values) or not any(v > 0 for v in values):
         raise argparse.ArgumentTypeError(f"weights must be >= 0 and not all 0, got {text!r}")
     return values
 
 
 def margins(text: str) -> tuple[float, float]:
     """argparse type: BOX,CAR, two gaps in metres, each >= 0."""
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected BOX,CAR in metres, got {text!r}") from None
-    if len(values) != 2 or not all(math.isfinite(v) and v >= 0 for v in values):
+    values = _numbers(text, "BOX,CAR in metres")
+    if len(values) != 2 or not _at_least_zero(values):
         raise argparse.ArgumentTypeError(f"expected two gaps in metres >= 0 (BOX,CAR), got {text!r}")
     return values
 
