@@ -15,6 +15,7 @@ positions are read from the env's fleet, as a driver with eyes would see them).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +24,27 @@ from .car import G
 from .polyline import vertex_curvature
 from .tracks import Track
 
-__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY"]
+__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "SIDE_CHOICE_DISTANCE"]
+
+#: ``ReferenceDriver(box_side=...)``'s choices
+BOX_SIDES = ("room", "keep")
+#: box_side="keep" chooses a box's side this far before it (m along the road): the default
+#: ``ray_range``, where the object list (``observe_objects``) first shows it
+SIDE_CHOICE_DISTANCE = 50.0
+
+
+@dataclass(frozen=True)
+class _Box:
+    """A box in the planned path's way: its extent along the road (m, unwrapped), the centre of its
+    extent across it, and the path's offset beside it on the side with more room, left and right."""
+
+    s_lo: float
+    s_hi: float
+    centre: float
+    room: float
+    left: float
+    right: float
+    both_fit: bool  # the car fits beside it with its margin on either side
 
 #: the info key under which :class:`ExpertLabels` gives the reference driver's action (the one
 #: ``agents.imitation`` reads; the simulator imports nothing from agents, so it is spelled twice)
@@ -41,6 +62,11 @@ class ReferenceDriver:
         lookahead: ``(base m, s, min m, max m)``: lookahead = clip(base + s * speed, min, max).
         obstacle_margin: wanted gap between the car's side and a box it steers round, m.
         pass_gap: wanted gap between the car's side and a car it passes, m.
+        box_side: which side of a box it passes where both sides have room. ``"room"``: the side
+            with more room, planned with the lap. ``"keep"``: the side of the box's centre the car
+            is on when it comes within ``SIDE_CHOICE_DISTANCE`` of the box. A student reading noisy
+            box positions cannot tell the sides' room apart for a box near the centreline and, fitted
+            to both, drives between them into the box; its own place it reads exactly.
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
@@ -48,10 +74,15 @@ class ReferenceDriver:
 
     def __init__(self, env, lat_accel: float = 0.75, brake_accel: float = 0.55, max_speed: float = 40.0,
                  lookahead: tuple[float, float, float, float] = (3.0, 0.45, 5.0, 22.0), obstacle_margin: float = 1.5,
-                 pass_gap: float = 1.6):
+                 pass_gap: float = 1.6, box_side: str = "room"):
         for name, value in (("obstacle_margin", obstacle_margin), ("pass_gap", pass_gap)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a number of metres >= 0")
+        if box_side not in BOX_SIDES:
+            raise ValueError(f"ReferenceDriver: box_side={box_side!r} must be one of {', '.join(map(repr, BOX_SIDES))}")
+        self.box_side = box_side
+        self._boxes: list[_Box] = []
+        self._sides: dict[int, float] = {}  # box_side="keep": box index -> the target offset chosen
         self.env = env
         self.obstacle_margin = float(obstacle_margin)
         self.lat_accel = lat_accel
@@ -71,6 +102,8 @@ class ReferenceDriver:
     def reset(self) -> None:
         self._idx = None
         self._traffic.reset()
+        if self._sides:  # a new episode chooses its sides again: plan afresh at the next call
+            self._track = None
 
     # -- planning ----------------------------------------------------------------------
     def _plan(self) -> None:
@@ -79,12 +112,10 @@ class ReferenceDriver:
         self._track = track
         self._obstacles = list(sim.obstacles)
         car = sim.car.p
-        n = len(track.centerline)
-        s = track.cum_s[:-1]
         L = track.length
-        offset = np.zeros(n)
         hw = track.half_width
         need = car.width / 2 + self.obstacle_margin
+        self._boxes = []
         for ob in self._obstacles:
             corners = ob.corners()
             ss, ls = [], []
@@ -99,12 +130,32 @@ class ReferenceDriver:
                 continue  # clear of the centreline path
             left_gap = hw - l_hi
             right_gap = l_lo + hw
-            if left_gap >= right_gap:
-                target = min(l_hi + left_gap / 2, hw - need)
-                target = max(target, l_hi + need)
+            left = max(min(l_hi + left_gap / 2, hw - need), l_hi + need)
+            right = min(max(l_lo - right_gap / 2, -hw + need), l_lo - need)
+            both_fit = l_hi + need <= hw - need and l_lo - need >= -hw + need
+            self._boxes.append(_Box(s_lo, s_hi, (l_lo + l_hi) / 2, left if left_gap >= right_gap else right, left,
+                                    right, both_fit))
+        self._sides = {}
+        self._friction = sim.car.friction
+        self._build_path()
+
+    def _build_path(self) -> None:
+        """The planned path (the centreline, moved across round the boxes) and its speeds."""
+        sim = self._sim
+        track = self._track
+        car = sim.car.p
+        n = len(track.centerline)
+        s = track.cum_s[:-1]
+        L = track.length
+        offset = np.zeros(n)
+        for k, box in enumerate(self._boxes):
+            if self.box_side == "keep" and box.both_fit:
+                target = self._sides.get(k)
+                if target is None:
+                    continue  # not chosen yet: the car is still far from it
             else:
-                target = max(l_lo - right_gap / 2, -hw + need)
-                target = min(target, l_lo - need)
+                target = box.room
+            s_lo, s_hi = box.s_lo, box.s_hi
             ramp = 25.0
             for i in range(n):
                 ds_lo = (s[i] - (s_lo - 4.0) + L / 2) % L - L / 2  # signed distance past the start
@@ -132,7 +183,6 @@ class ReferenceDriver:
         # curvature-limited speeds, smoothed, then a backward braking pass (twice round)
         k = np.abs(vertex_curvature(path))
         k = np.maximum.reduce([np.roll(k, j) for j in range(-3, 4)])
-        self._friction = sim.car.friction
         mu = car.mu * self._friction
         a_lat = self.lat_accel * mu * G
         a_brk = self.brake_accel * mu * G
@@ -143,6 +193,27 @@ class ReferenceDriver:
                 v[i] = min(v[i], math.sqrt(v[j] ** 2 + 2 * a_brk * seg[i]))
         self._v = v.tolist()
         self._n = n
+
+    def _choose_sides(self, i: int, x: float, y: float) -> None:
+        """box_side="keep": each box with room on both sides that is now within
+        SIDE_CHOICE_DISTANCE ahead (or alongside) is passed on the side of its centre the car is
+        on; the path is planned again with it."""
+        track = self._track
+        L = track.length
+        s_car = float(track.cum_s[i])
+        cx, cy = track.centerline[i]
+        nx, ny = track.normals[i]
+        lateral = (x - cx) * nx + (y - cy) * ny
+        chose = False
+        for k, box in enumerate(self._boxes):
+            if not box.both_fit or k in self._sides:
+                continue
+            ahead = (box.s_lo - s_car) % L
+            if ahead <= SIDE_CHOICE_DISTANCE or ahead >= L - (box.s_hi - box.s_lo) - 4.0:
+                self._sides[k] = box.left if lateral >= box.centre else box.right
+                chose = True
+        if chose:
+            self._build_path()
 
     def _nearest(self, x: float, y: float) -> int:
         px, py, n = self._px, self._py, self._n
@@ -175,6 +246,8 @@ class ReferenceDriver:
         c, s = math.cos(h), math.sin(h)
         i = self._nearest(x, y)
         self._idx = i
+        if self.box_side == "keep" and len(self._sides) < sum(b.both_fit for b in self._boxes):
+            self._choose_sides(i, x, y)
         base, per_s, lo, hi = self.lookahead
         ld = min(max(base + per_s * abs(v), lo), hi)
         # rear axle

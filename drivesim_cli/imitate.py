@@ -61,8 +61,11 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
 
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
-    # the reference driver's margins in its labels (--imitate-margins; by default as it drives)
+    # the reference driver's margins and box sides in its labels (--imitate-margins, --imitate-box-side;
+    # by default as it drives)
     expert_kwargs = {} if args.imitate_margins is None else dict(zip(("obstacle_margin", "pass_gap"), args.imitate_margins))
+    if args.imitate_box_side:
+        expert_kwargs["box_side"] = args.imitate_box_side
     if args.imitate_teacher:  # students' mean action: needs no view of the env's state, any vectorization
         expert = ensemble_teacher(args.imitate_teacher, args.env, env_kwargs)
         envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
@@ -87,7 +90,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         write_run_checkpoint(path, args.algo, args.env, env_kwargs, cfg, agent,
                              {**state.counters(), "imitation_steps": steps},
                              {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver",
-                              **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {})},
+                              **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {}),
+                              **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {})},
                              with_critic=False)  # DAgger fits the actor only
         return state
 

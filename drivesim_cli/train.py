@@ -93,6 +93,10 @@ def add_train_parser(sub) -> None:
     p.add_argument("--imitate-margins", type=margins, default=None, metavar="BOX,CAR",
                    help="the reference driver's labels keep these gaps, metres, from a box it steers round and a car "
                         "it passes (default 1.5,1.6, as it drives): wider, for a student that cuts them closer")
+    p.add_argument("--imitate-box-side", choices=("room", "keep"), default=None,
+                   help="where a box has room on both sides, the reference driver's labels pass it on the side with "
+                        "more room (room, as it drives) or on the side of its centre the car is on 50 m before it "
+                        "(keep): a student that reads box positions with noise can tell the latter apart")
     p.add_argument("--imitate-keep-rounds", action="store_true",
                    help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
                         "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
@@ -132,12 +136,14 @@ def run_train(args) -> int:
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
     if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
-            or args.imitate_margins) and not args.imitate:
-        raise CLIError("--imitate-weights, --imitate-teacher, --imitate-margins and --imitate-keep-rounds apply to "
-                       "--imitate's fit: give --imitate STEPS")
-    if args.imitate_teacher and args.imitate_margins:
-        raise CLIError("--imitate-margins shapes the reference driver's labels; --imitate-teacher's labels are "
-                       "checkpoints': give one of them")
+            or args.imitate_margins or args.imitate_box_side) and not args.imitate:
+        raise CLIError("--imitate-weights, --imitate-teacher, --imitate-margins, --imitate-box-side and "
+                       "--imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
+    for shaping in ("margins", "box_side"):
+        if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
+            flag = "--imitate-" + shaping.replace("_", "-")
+            raise CLIError(f"{flag} shapes the reference driver's labels; --imitate-teacher's labels are "
+                           "checkpoints': give one of them")
     if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
         raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
                        f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")

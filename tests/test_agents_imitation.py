@@ -232,8 +232,10 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
         assert code == 0, err
 
     train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
-    train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4")  # labels with a wider gap to passed cars
-    assert agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]["imitation_margins"] == [1.5, 2.4]
+    # labels with a wider gap to passed cars, passing boxes on the car's side
+    train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep")
+    collector = agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]
+    assert collector["imitation_margins"] == [1.5, 2.4] and collector["imitation_box_side"] == "keep"
     train(tmp_path / "short", 2000, 2)
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
@@ -262,6 +264,10 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5,-1"], "BOX,CAR"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5,2",
       "--imitate-teacher", "pretrained-robust"], "give one of them"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-box-side", "keep"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-box-side", "keep",
+      "--imitate-teacher", "pretrained-robust"], "--imitate-box-side shapes"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-box-side", "nearest"], "invalid choice"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "10,x"], "numbers separated by commas"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "0,0"], "not all 0"),
 ])

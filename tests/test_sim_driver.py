@@ -101,3 +101,60 @@ def test_reference_driver_margins_widen_its_gap_to_a_car_it_passes_and_bad_ones_
     for bad in ({"pass_gap": -1.0}, {"obstacle_margin": float("nan")}, {"obstacle_margin": "2"}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             drivesim.ReferenceDriver(env, **bad)
+
+
+def _side_passed(box_side, start_y):
+    """Where the car is across the road (+ left) when alongside a 1 m box just right of the
+    oval's centreline, starting ``start_y`` m to the left of it; and the lap's info."""
+    box = {"s": 40.0, "offset": -0.3, "length": 1.0, "width": 1.0}
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0, start=[0.0, start_y, 0.0], obstacles=[box])
+    driver = drivesim.ReferenceDriver(env, box_side=box_side)
+    obs, info = env.reset(seed=0)
+    driver.reset()
+    track = env.unwrapped.track
+    beside = []
+    while True:
+        obs, _, term, trunc, info = env.step(driver(obs))
+        state = env.unwrapped.car_state
+        _, s, lateral = track.project(state["x"], state["y"])
+        if 39.0 < s < 41.0:
+            beside.append(lateral)
+        if info["laps"] >= 1 or term or trunc:
+            return float(np.mean(beside)), info
+
+
+def test_reference_driver_keeps_to_the_side_of_a_box_the_car_is_on_with_box_side_keep():
+    """``box_side="room"`` passes a box just right of centre on the left, the side with more room,
+    from wherever the car comes; ``"keep"`` passes it on the side the car is on, when both fit."""
+    room_left, room_info = _side_passed("room", -1.5)
+    keep_right, keep_info = _side_passed("keep", -1.5)
+    keep_left, keep_left_info = _side_passed("keep", 1.5)
+    for info in (room_info, keep_info, keep_left_info):
+        assert info["laps"] == 1 and info["collisions"] == 0, info
+    assert room_left > 1.0 and keep_left > 1.0, (room_left, keep_left)
+    assert keep_right < -1.5, keep_right
+    with pytest.raises(ValueError, match="box_side"):
+        drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), box_side="nearest")
+
+
+def test_reference_driver_box_side_keep_chooses_again_each_episode():
+    """The sides chosen in one episode do not carry over to the next (its start differs)."""
+    box = {"s": 40.0, "offset": -0.3, "length": 1.0, "width": 1.0}
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=4.0, obstacles=[box])
+    driver = drivesim.ReferenceDriver(env, box_side="keep")
+    track = env.unwrapped.track
+    sides = {}
+    for seed in range(12):
+        obs, _ = env.reset(seed=seed)
+        driver.reset()
+        state = env.unwrapped.car_state
+        start_lateral = track.project(state["x"], state["y"])[2]
+        for _ in range(200):  # past the box
+            obs, _, term, _, info = env.step(driver(obs))
+            state = env.unwrapped.car_state
+            _, s, lateral = track.project(state["x"], state["y"])
+            if 39.0 < s < 41.0:
+                sides[seed] = (start_lateral > -0.3, lateral > -0.3)
+            assert not term and info["collisions"] == 0
+    assert {start for start, _ in sides.values()} == {False, True}  # both sides occur
+    assert all(start == passed for start, passed in sides.values()), sides
