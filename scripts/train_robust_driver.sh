@@ -7,7 +7,8 @@
 # 2. one student of their mean action (--imitate-teacher, seed 1): OUT/driver/imitation.pt is the driver.
 # Each run's log is OUT/<run>.log. IMITATE_STEPS and IMITATE_ROUNDS (default 1000000 and 10) shrink it
 # for a try; the shipped driver is the default's. TRAIN_ARGS are added to every run (e.g.
-# "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run).
+# "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run); TEACHER_ARGS only
+# to the five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep").
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -16,7 +17,7 @@ export OUT
 export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-10}
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
-export TRAIN_ARGS=${TRAIN_ARGS:-}
+export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-}
 # WORLD (the --env-kwargs of every run) may be given to try another world
 export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 3, "switchback": 1}}'}
 
@@ -45,7 +46,7 @@ imitate() {
 export -f imitate
 
 start=$SECONDS
-if ! printf '%s\n' 0 1 2 3 4 | xargs -P "$JOBS" -I{} bash -c 'imitate {} teacher-seed{}'; then
+if ! printf '%s\n' 0 1 2 3 4 | xargs -P "$JOBS" -I{} bash -c 'imitate {} teacher-seed{} $TEACHER_ARGS'; then
     echo "train_robust_driver: a teacher failed (above); the distillation needs all five" >&2
     exit 1
 fi

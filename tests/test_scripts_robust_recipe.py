@@ -18,11 +18,14 @@ def run(out: Path, **env):
 def test_the_recipe_distils_five_teachers_into_one_driver_and_keeps_a_used_directory(tmp_path):
     import agents
 
-    done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2")
+    done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER_ARGS="--imitate-box-side keep")
     assert done.returncode == 0, done.stderr
     teachers = [tmp_path / "robust" / f"teacher-seed{s}" / "imitation.pt" for s in range(5)]
     assert [agents.load_checkpoint(t)["counters"]["seed"] for t in teachers] == [0, 1, 2, 3, 4]
+    # TEACHER_ARGS shape the teachers' labels only: the distillation's labels are the teachers'
+    assert all(agents.load_checkpoint(t)["collector"]["imitation_box_side"] == "keep" for t in teachers)
     driver = agents.load_checkpoint(tmp_path / "robust" / "driver" / "imitation.pt")
+    assert "imitation_box_side" not in driver["collector"]
     assert driver["counters"]["seed"] == 1 and driver["counters"]["imitation_steps"] == 2048
     assert driver["collector"]["imitation_teacher"] == ",".join(map(str, teachers))
     assert driver["env_kwargs"]["track_generator"] == {"random": 3, "switchback": 1}
