@@ -280,7 +280,7 @@ def _free_s(track, s: float, slack: float, car_length: float, src: str, where: s
     step = 1.0
     for k in range(int(slack / step) + 1):
         trial = (s + k * step) % track.length
-        box = _box_at(track, trial, 0.0, car_length, 1.8)
+        box = _box_at(track, trial, 0.0, car_length, CAR_WIDTH)
         if not any(car_boxes_overlap(box, ob.corners(), 0.5) for ob in track.obstacles):
             return trial
     raise _err(src, where, f"cannot be placed near s = {s:.0f} m: obstacles block the centreline")
