@@ -64,9 +64,10 @@ class ReferenceDriver:
         pass_gap: wanted gap between the car's side and a car it passes, m.
         box_side: which side of a box it passes where both sides have room. ``"room"``: the side
             with more room, planned with the lap. ``"keep"``: the side of the box's centre the car
-            is on when it comes within ``SIDE_CHOICE_DISTANCE`` of the box. A student reading noisy
-            box positions cannot tell the sides' room apart for a box near the centreline and, fitted
-            to both, drives between them into the box; its own place it reads exactly.
+            is on when it comes within ``SIDE_CHOICE_DISTANCE`` of the box. For labels: a student
+            reading noisy box positions cannot tell the sides' room apart for a box near the centreline,
+            and fitted to both it may drive between them, into the box; its own place it reads exactly
+            (bench/RESULTS.md, "Which side of a box", measures what it gains).
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
