@@ -84,6 +84,7 @@ class ReferenceDriver:
         self.box_side = box_side
         self._boxes: list[_Box] = []
         self._sides: dict[int, float] = {}  # box_side="keep": box index -> the target offset chosen
+        self._two_sided = 0  # how many of the boxes have room on both sides (box_side="keep" chooses those)
         self.env = env
         self.obstacle_margin = float(obstacle_margin)
         self.lat_accel = lat_accel
@@ -137,6 +138,7 @@ class ReferenceDriver:
             self._boxes.append(_Box(s_lo, s_hi, (l_lo + l_hi) / 2, left if left_gap >= right_gap else right, left,
                                     right, both_fit))
         self._sides = {}
+        self._two_sided = sum(box.both_fit for box in self._boxes)
         self._friction = sim.car.friction
         self._build_path()
 
@@ -247,7 +249,7 @@ class ReferenceDriver:
         c, s = math.cos(h), math.sin(h)
         i = self._nearest(x, y)
         self._idx = i
-        if self.box_side == "keep" and len(self._sides) < sum(b.both_fit for b in self._boxes):
+        if self.box_side == "keep" and len(self._sides) < self._two_sided:
             self._choose_sides(i, x, y)
         base, per_s, lo, hi = self.lookahead
         ld = min(max(base + per_s * abs(v), lo), hi)

@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from drivesim.driver import BOX_SIDES, SIDE_CHOICE_DISTANCE  # imported with drivesim_cli.driving anyway
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
@@ -93,10 +94,11 @@ def add_train_parser(sub) -> None:
     p.add_argument("--imitate-margins", type=margins, default=None, metavar="BOX,CAR",
                    help="the reference driver's labels keep these gaps, metres, from a box it steers round and a car "
                         "it passes (default 1.5,1.6, as it drives): wider, for a student that cuts them closer")
-    p.add_argument("--imitate-box-side", choices=("room", "keep"), default=None,
+    p.add_argument("--imitate-box-side", choices=BOX_SIDES, default=None,
                    help="where a box has room on both sides, the reference driver's labels pass it on the side with "
-                        "more room (room, as it drives) or on the side of its centre the car is on 50 m before it "
-                        "(keep): a student that reads box positions with noise can tell the latter apart")
+                        f"more room (room, as it drives) or on the side of its centre the car is on "
+                        f"{SIDE_CHOICE_DISTANCE:g} m before it (keep): a student that reads box positions with noise "
+                        "can tell the latter apart")
     p.add_argument("--imitate-keep-rounds", action="store_true",
                    help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
                         "those of a K-round run of the same steps per round, so one run gives the whole budget curve")

@@ -103,11 +103,15 @@ def test_reference_driver_margins_widen_its_gap_to_a_car_it_passes_and_bad_ones_
             drivesim.ReferenceDriver(env, **bad)
 
 
+#: a 1 m box 0.3 m right of the oval's centreline, 40 m from the start: room on both sides, more on the left
+BOX_RIGHT_OF_CENTRE = {"s": 40.0, "offset": -0.3, "length": 1.0, "width": 1.0}
+
+
 def _side_passed(box_side, start_y):
     """Where the car is across the road (+ left) when alongside a 1 m box just right of the
     oval's centreline, starting ``start_y`` m to the left of it; and the lap's info."""
-    box = {"s": 40.0, "offset": -0.3, "length": 1.0, "width": 1.0}
-    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0, start=[0.0, start_y, 0.0], obstacles=[box])
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0, start=[0.0, start_y, 0.0],
+                   obstacles=[BOX_RIGHT_OF_CENTRE])
     driver = drivesim.ReferenceDriver(env, box_side=box_side)
     obs, info = env.reset(seed=0)
     driver.reset()
@@ -139,8 +143,7 @@ def test_reference_driver_keeps_to_the_side_of_a_box_the_car_is_on_with_box_side
 
 def test_reference_driver_box_side_keep_chooses_again_each_episode():
     """The sides chosen in one episode do not carry over to the next (its start differs)."""
-    box = {"s": 40.0, "offset": -0.3, "length": 1.0, "width": 1.0}
-    env = gym.make("drivesim/Track-v0", track="oval", start_noise=4.0, obstacles=[box])
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=4.0, obstacles=[BOX_RIGHT_OF_CENTRE])
     driver = drivesim.ReferenceDriver(env, box_side="keep")
     track = env.unwrapped.track
     sides = {}
