@@ -302,6 +302,8 @@ class DriveEnv(gym.Env):
         contacts.clear()
         contacts.touching = 0
         self.progress.reset(x, y)
+        if self.objects is not None:
+            self.objects.reset()
         self.time = 0.0
         self.steps = 0
         self.collisions = 0

@@ -21,7 +21,12 @@ order of the gap's size, nearest first. An object is listed when its gap is with
 ``ray_range`` ahead or ``BEHIND`` metres behind and a wall does not hide its centre from the
 car's (other objects do not hide one another: a perception stack tracks what it has seen).
 The episode's ``sensor_noise`` (metres) blurs the gap and the place across the road, and an
-object is missed at a step with the ``sensor_dropout`` probability, as a ray is.
+object is missed at a step with the ``sensor_dropout`` probability, as a ray is. A box is
+tracked: it does not move, so a tracker's estimate of it is the mean of its readings so far,
+and its error is the mean of the errors drawn at the steps it was read (sigma / sqrt(n) after n
+readings; an episode's tracks start afresh at ``reset``). A memoryless policy reading a fresh draw
+each step cannot tell which side of the centreline a box under decimetres of noise stands on;
+a perception stack can. A car moves, and its readings are drawn afresh at every step.
 """
 
 from __future__ import annotations
@@ -66,28 +71,34 @@ class ObjectList:
             ss = np.unwrap(np.array(ss) * (2 * np.pi / L)) * (L / (2 * np.pi))
             boxes.append((float(ss.min()) % L, float(ss.max() - ss.min()), max(ls), min(ls), ob.x, ob.y))
         self._boxes = boxes
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the boxes' tracks (a new episode)."""
+        self._box_error = np.zeros((len(self._boxes), 2))  # the mean (gap, across) error of each box's readings
+        self._box_reads = np.zeros(len(self._boxes), np.int64)
 
     def readings(self, s: float, x: float, y: float, fleet=None, rng: np.random.Generator | None = None,
                  noise: float = 0.0, dropout: float = 0.0) -> np.ndarray:
         """The readings for a car at ``(x, y)``, ``s`` m along the centreline, among ``fleet``'s
         cars (or none); ``rng`` draws the noise and dropout when either is > 0."""
         L, hw, r = self._L, self._hw, self.range
-        found = []  # (gap, kind, left, right, speed, x, y)
-        for s_rear, length, left, right, bx, by in self._boxes:
-            found.append((_gap(s_rear - s, length, L), KIND_BOX, left, right, 0.0, bx, by))
+        found = []  # (gap, kind, left, right, speed, x, y, box index or -1)
+        for k, (s_rear, length, left, right, bx, by) in enumerate(self._boxes):
+            found.append((_gap(s_rear - s, length, L), KIND_BOX, left, right, 0.0, bx, by, k))
         if fleet is not None and fleet.n:
             half_len, half_wid = self._car_half
             cs, off, speed = fleet.s, fleet.offset, fleet.speed
             for i in range(fleet.n):
                 cx, cy, _ = self._track.point_at(float(cs[i]), float(off[i]))
                 found.append((_gap(float(cs[i]) - half_len - s, 2 * half_len, L), KIND_CAR,
-                              float(off[i]) + half_wid, float(off[i]) - half_wid, float(speed[i]), cx, cy))
+                              float(off[i]) + half_wid, float(off[i]) - half_wid, float(speed[i]), cx, cy, -1))
         found = [f for f in found if -BEHIND <= f[0] <= r]
         found.sort(key=lambda f: abs(f[0]))
         out = np.zeros((self.count, OBJECT_DIMS), np.float32)
         out[:, 1] = 1.0
         k = 0
-        for gap, kind, left, right, speed, ox, oy in found:
+        for gap, kind, left, right, speed, ox, oy, box in found:
             if k == self.count:
                 break
             if self._sensor.wall_between(x, y, ox, oy):
@@ -96,6 +107,11 @@ class ObjectList:
                 missed, d_gap, d_side = rng.random() < dropout, *rng.normal(0.0, noise, 2)
                 if missed:
                     continue
+                if box >= 0:  # a tracked box: the running mean of its errors
+                    self._box_reads[box] += 1
+                    err = self._box_error[box]
+                    err += (np.array((d_gap, d_side)) - err) / self._box_reads[box]
+                    d_gap, d_side = err
                 gap, left, right = gap + d_gap, left + d_side, right + d_side
             out[k] = (kind, gap / r, left / hw, right / hw, speed / _SPEED_SCALE)
             k += 1

@@ -110,6 +110,32 @@ def test_sensor_noise_blurs_the_readings_reproducibly_and_changes_nothing_else()
             break
 
 
+def _errors_across(steps, seeds, **world):
+    """Per seed, the noisy minus the clean left-edge reading of the first slot, at each of
+    ``steps`` steps of a car standing still (the same world: noise changes only the readings)."""
+    clean = _env(count=1, **world)
+    truth = [_slots(clean.reset(seed=0)[0], 1)[0][2]] + [
+        _slots(clean.step(np.zeros(2, np.float32))[0], 1)[0][2] for _ in range(steps - 1)]
+    noisy = _env(count=1, sensor_noise=0.5, **world)
+    out = []
+    for seed in seeds:
+        reads = [_slots(noisy.reset(seed=seed)[0], 1)[0][2]] + [
+            _slots(noisy.step(np.zeros(2, np.float32))[0], 1)[0][2] for _ in range(steps - 1)]
+        out.append(np.array(reads) - np.array(truth))
+    return np.array(out)
+
+
+def test_a_box_is_tracked_so_its_error_shrinks_as_it_is_read_again_and_a_car_is_read_afresh():
+    box = _errors_across(30, range(40), obstacles=[{"s": 40.0, "offset": 1.0, "length": 2.0, "width": 1.6}])
+    first, last = box[:, 0].std(), box[:, -1].std()
+    assert first == pytest.approx(0.5 / (WIDTH / 2), rel=0.35)  # one reading: sigma, in half widths
+    assert last < 0.35 * first  # thirty: sigma / sqrt(30) = 0.18 sigma
+    again = _errors_across(30, [3, 3], obstacles=[{"s": 40.0, "offset": 1.0, "length": 2.0, "width": 1.6}])
+    assert np.array_equal(again[0], again[1])  # reset forgets the tracks: the same seed reads the same
+    car = _errors_across(30, range(40), traffic=[{"s": 20.0, "offset": -2.0, "speed": 0.0, "desired_speed": 0.0}])
+    assert car[:, -1].std() > 0.6 * car[:, 0].std()
+
+
 def test_bad_counts_are_refused_by_name_and_it_is_an_observation_setting():
     for bad in (-1, 1.5, True, 33):
         with pytest.raises(EnvConfigError, match="observe_objects"):
