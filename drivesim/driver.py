@@ -66,8 +66,9 @@ class ReferenceDriver:
             with more room, planned with the lap. ``"keep"``: the side of the box's centre the car
             is on when it comes within ``SIDE_CHOICE_DISTANCE`` of the box. For labels: a student
             reading noisy box positions cannot tell the sides' room apart for a box near the centreline,
-            and fitted to both it may drive between them, into the box; its own place it reads exactly
-            (bench/RESULTS.md, "Which side of a box", measures what it gains).
+            and fitted to both it may drive between them, into the box; its own place it reads exactly.
+            bench/RESULTS.md measures what it gains ("Which side of a box") and finds noise is not
+            the whole cause ("A tracked object list").
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.

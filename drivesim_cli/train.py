@@ -97,8 +97,8 @@ def add_train_parser(sub) -> None:
     p.add_argument("--imitate-box-side", choices=BOX_SIDES, default=None,
                    help="where a box has room on both sides, the reference driver's labels pass it on the side with "
                         f"more room (room, as it drives) or on the side of its centre the car is on "
-                        f"{SIDE_CHOICE_DISTANCE:g} m before it (keep): a student that reads box positions with noise "
-                        "can tell the latter apart")
+                        f"{SIDE_CHOICE_DISTANCE:g} m before it (keep): the side of a label a student reads from its own "
+                        "place, not from the box's; bench/RESULTS.md, \"Which side of a box\", measures what it gains")
     p.add_argument("--imitate-keep-rounds", action="store_true",
                    help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
                         "those of a K-round run of the same steps per round, so one run gives the whole budget curve")

@@ -126,11 +126,12 @@ def _errors_across(steps, seeds, **world):
 
 
 def test_a_box_is_tracked_so_its_error_shrinks_as_it_is_read_again_and_a_car_is_read_afresh():
-    box = _errors_across(30, range(40), obstacles=[{"s": 40.0, "offset": 1.0, "length": 2.0, "width": 1.6}])
+    one_box = [{"s": 40.0, "offset": 1.0, "length": 2.0, "width": 1.6}]
+    box = _errors_across(30, range(40), obstacles=one_box)
     first, last = box[:, 0].std(), box[:, -1].std()
     assert first == pytest.approx(0.5 / (WIDTH / 2), rel=0.35)  # one reading: sigma, in half widths
     assert last < 0.35 * first  # thirty: sigma / sqrt(30) = 0.18 sigma
-    again = _errors_across(30, [3, 3], obstacles=[{"s": 40.0, "offset": 1.0, "length": 2.0, "width": 1.6}])
+    again = _errors_across(30, [3, 3], obstacles=one_box)
     assert np.array_equal(again[0], again[1])  # reset forgets the tracks: the same seed reads the same
     car = _errors_across(30, range(40), traffic=[{"s": 20.0, "offset": -2.0, "speed": 0.0, "desired_speed": 0.0}])
     assert car[:, -1].std() > 0.6 * car[:, 0].std()
