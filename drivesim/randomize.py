@@ -23,6 +23,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 | `traffic_speed`     | m/s           | each traffic car's desired speed                              |
 | `traffic_behaviour` | weights       | behaviour mix, e.g. ``{calm = 3, aggressive = 1}``            |
 | `stopped_in_lane`   | probability   | a ``stopped`` car stands in the road, beside a free 5 m lane, not on the shoulder |
+| `obstacle_centred`  | probability   | a box stands astride the centreline where the road leaves the free 5 m lane beside it |
 
 The presets, and the real conditions they stand for:
 
@@ -39,7 +40,8 @@ The presets, and the real conditions they stand for:
 | `traffic_speed`   | 10 - 15 m/s   | 8 - 20 m/s     | the cars' desired speeds: 36-54 km/h, a town road; full 29-72 km/h |
 | `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; now and then a car broken down on the shoulder |
 
-``track_scale`` (:mod:`drivesim.resize`) and ``stopped_in_lane`` are in neither preset (so their draws are unchanged); a training table adds them
+``track_scale`` (:mod:`drivesim.resize`), ``stopped_in_lane`` and ``obstacle_centred`` are in neither preset (so
+their draws are unchanged); a training table adds them
 (``{"base": "full", "track_scale": [1, 2]}``): generated tracks are 0.5-1 km round with bends
 of 12 m radius and more, where nothing is learnt above about 25 m/s; enlarged, they hold the
 long fast sweeps of a circuit like the builtin ``flow`` (2.4 km, laps at 34 m/s); shrunk
@@ -117,6 +119,7 @@ _BOUNDS: dict[str, tuple[bool, float, bool, float]] = {
     "traffic": (True, 0, False, 32),
     "traffic_speed": (False, 0.0, False, 40.0),
     "stopped_in_lane": (False, 0.0, False, 1.0),
+    "obstacle_centred": (False, 0.0, False, 1.0),
 }
 #: the env settings a randomisation replaces (they may not be set as keywords as well)
 OVERRIDES = {"friction": "friction", "sensor_noise": "sensor_noise", "sensor_dropout": "sensor_dropout",
@@ -188,6 +191,7 @@ class Randomization:
     traffic_speed: tuple[float, float] | None = None
     traffic_behaviour: tuple[tuple[str, float], ...] | None = None
     stopped_in_lane: tuple[float, float] | None = None
+    obstacle_centred: tuple[float, float] | None = None
 
     @classmethod
     def parse(cls, value: Any) -> "Randomization":
@@ -227,7 +231,7 @@ class Randomization:
     def active(self) -> bool:
         """Whether anything is drawn at all (``"none"`` draws nothing)."""
         return any(getattr(self, f.name) is not None for f in fields(self)
-                   if f.name not in ("name", "obstacle_size", "stopped_in_lane"))  # these two only shape other draws
+                   if f.name not in ("name", "obstacle_size", "stopped_in_lane", "obstacle_centred"))  # these only shape other draws
 
     def overridden_settings(self) -> set[str]:
         """The env keywords whose value this randomisation replaces at every reset."""
@@ -266,7 +270,7 @@ class Randomization:
         hazard = ("traffic" if rng.random() < 0.5 else "obstacles") if traffic and self.obstacles is not None else None
         if self.obstacles is not None and hazard != "traffic":
             out.obstacles = _place_obstacles(rng, out.track, int(rng.integers(self.obstacles[0], self.obstacles[1] + 1)),
-                                             self.obstacle_size)
+                                             self.obstacle_size, self.obstacle_centred)
         if traffic:
             out.traffic = [] if hazard == "obstacles" else self._draw_traffic(rng, out.track, [])
         return out
@@ -390,9 +394,14 @@ def _spread(rng: np.random.Generator, track: Track, count: int, taken: list[floa
     return out
 
 
-def _place_obstacles(rng: np.random.Generator, track: Track, count: int, size: tuple[float, float]) -> list[dict]:
+def _place_obstacles(rng: np.random.Generator, track: Track, count: int, size: tuple[float, float],
+                     centred: tuple[float, float] | None = None) -> list[dict]:
     """``count`` boxes, each on one side of the road with :data:`PASSING_LANE` free beside it
-    (a box is at most ``width - PASSING_LANE`` across), clear of the track's own obstacles."""
+    (a box is at most ``width - PASSING_LANE`` across), clear of the track's own obstacles.
+    ``centred`` (``obstacle_centred``, and only then drawing): the probability range that a box
+    stands astride the centreline instead, where the road still leaves the lane free beside it.
+    Such a box has room on both sides on a wide road, and a driver must choose one: drawn
+    uniformly, they are a few percent of the boxes, too few for a student to learn that choice."""
     hw = track.half_width
     own = [track.project(ob.x, ob.y)[1] for ob in track.obstacles]
     out = []
@@ -403,6 +412,8 @@ def _place_obstacles(rng: np.random.Generator, track: Track, count: int, size: t
         lo = max(0.0, PASSING_LANE + width / 2 - hw)
         hi = hw - width / 2
         off = float(rng.uniform(lo, hi)) if hi > lo else lo
+        if centred is not None and rng.random() < rng.uniform(*centred) and lo <= width / 2 <= hi:
+            off = float(rng.uniform(lo, width / 2))  # the box covers the centreline (touches it at lo = width / 2)
         if width <= 0.05 or lo > hi:
             continue  # too narrow a road for a box and a lane beside it
         out.append({"s": round(s, 3), "offset": round(side * off, 3), "length": round(length, 3),

@@ -240,6 +240,32 @@ def test_stopped_in_lane_puts_some_stopped_cars_in_the_road_beside_a_free_lane()
         gym.make("drivesim/Track-v0", randomize={"traffic": 1, "stopped_in_lane": 1.5})
 
 
+def test_obstacle_centred_puts_boxes_astride_the_centreline_beside_a_free_lane():
+    def boxes(table):
+        env = gym.make("drivesim/RandomTrack-v0", randomize=table)
+        out = []
+        for seed in range(60):
+            _, info = env.reset(seed=seed)
+            half = env.unwrapped.track.half_width
+            out += [(box, half) for box in info["randomization"].get("obstacles", [])]
+        return out
+
+    def astride(found):
+        return sum(abs(box["offset"]) <= box["width"] / 2 for box, _ in found) / len(found)
+
+    plain = boxes({"base": "full"})
+    centred = boxes({"base": "full", "obstacle_centred": 1.0})
+    assert astride(plain) < 0.1 and astride(centred) > 0.3
+    for box, half in centred:  # astride or not, a 5 m lane is free on one side
+        side = half - abs(box["offset"]) - box["width"] / 2
+        assert max(side, 2 * half - box["width"] - side) >= PASSING_LANE - 1e-6
+    # off by default, so the full preset's held-out draws are unchanged
+    assert Randomization.parse("full").obstacle_centred is None
+    assert not Randomization.parse({"obstacle_centred": 1.0}).active  # it only shapes the boxes' draws
+    with pytest.raises(ValueError, match=r"randomize.obstacle_centred.*must lie in \[0, 1\]"):
+        gym.make("drivesim/Track-v0", randomize={"obstacles": 1, "obstacle_centred": -0.5})
+
+
 def test_a_stopped_car_in_the_road_is_passed_by_the_reference_driver():
     env = gym.make("drivesim/Track-v0", track="oval", max_steps=1500,
                    randomize={"traffic": 2, "traffic_behaviour": "stopped", "stopped_in_lane": 1.0})
