@@ -398,10 +398,8 @@ def _place_obstacles(rng: np.random.Generator, track: Track, count: int, size: t
                      centred: tuple[float, float] | None = None) -> list[dict]:
     """``count`` boxes, each on one side of the road with :data:`PASSING_LANE` free beside it
     (a box is at most ``width - PASSING_LANE`` across), clear of the track's own obstacles.
-    ``centred`` (``obstacle_centred``, and only then drawing): the probability range that a box
-    stands astride the centreline instead, where the road still leaves the lane free beside it.
-    Such a box has room on both sides on a wide road, and a driver must choose one: drawn
-    uniformly, they are a few percent of the boxes, too few for a student to learn that choice."""
+    ``centred`` (``obstacle_centred``; only then drawing): the chance that a box stands astride the
+    centreline instead, lane kept, where a driver must choose a side (uniformly, 4.5 % of boxes do)."""
     hw = track.half_width
     own = [track.project(ob.x, ob.y)[1] for ob in track.obstacles]
     out = []
