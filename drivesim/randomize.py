@@ -229,9 +229,9 @@ class Randomization:
 
     @property
     def active(self) -> bool:
-        """Whether anything is drawn at all (``"none"`` draws nothing)."""
+        """Whether anything is drawn at all (``"none"`` draws nothing; keys that only shape other draws don't count)."""
         return any(getattr(self, f.name) is not None for f in fields(self)
-                   if f.name not in ("name", "obstacle_size", "stopped_in_lane", "obstacle_centred"))  # these only shape other draws
+                   if f.name not in ("name", "obstacle_size", "stopped_in_lane", "obstacle_centred"))
 
     def overridden_settings(self) -> set[str]:
         """The env keywords whose value this randomisation replaces at every reset."""
