@@ -335,6 +335,7 @@ class _TrafficPlanner:
 
     shift_rate = 2.5  # how fast it moves across, m/s
     headway = 2.0  # a passing lane must be clear this many seconds of closing speed ahead
+    look_ahead = 90.0  # cars this far ahead (m, centre to centre) are followed or passed
 
     def __init__(self, side_gap: float = 1.6) -> None:
         self.side_gap = side_gap  # wanted gap between the car's side and the car it passes, m
@@ -358,7 +359,7 @@ class _TrafficPlanner:
         ds = (fleet.s - sim.progress.s + L / 2) % L - L / 2  # centre to centre, + ahead
         band = p.width + 0.8
         lane = base + self.target
-        near = (ds > 0) & (ds < 90.0)
+        near = (ds > 0) & (ds < self.look_ahead)
         in_way = near & ((np.abs(fleet.offset - d_me) < band) | (np.abs(fleet.offset - lane) < band))
         leader = int(np.flatnonzero(in_way)[np.argmin(ds[in_way])]) if in_way.any() else -1
         room = track.half_width - p.width / 2 - 0.7

@@ -97,7 +97,7 @@ class DriveEnv(gym.Env):
     (:mod:`drivesim.route`, a navigation map's view of the bends beyond the rays), in [-1, 1];
     ``observe_objects=N`` then appends ``OBJECT_DIMS`` (5) per object for the N nearest boxes and
     cars (:mod:`drivesim.objects`, a perception stack's object list): what it is, the gap along
-    the road / ``ray_range``, its left and right edges from the centreline / half the width, and
+    the road / ``object_range`` (0: ``ray_range``), its left and right edges from the centreline / half the width, and
     its speed / 50 m/s (an empty slot reads 0, 1, 0, 0, 0).
 
     ## Reward
@@ -208,7 +208,7 @@ class DriveEnv(gym.Env):
         self.route = RoutePreview(self.track) if cfg.observe_route else None
         p = self.car_params
         self.objects = ObjectList(self.track, self.obstacles, self.sensor, cfg.observe_objects, p.length,
-                                  p.width) if cfg.observe_objects else None
+                                  p.width, cfg.object_range or cfg.ray_range) if cfg.observe_objects else None
         cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)
         self._make_fleet(cars)
         self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees

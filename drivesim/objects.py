@@ -11,15 +11,16 @@ This reading is that list: the ``observe_objects`` nearest boxes and traffic car
 | reading | meaning | range |
 |---|---|---|
 | 0 | what it is: 0 nothing (an empty slot), 2/3 a box, 1 a car (``ray_hit_info``'s scale) | [0, 1] |
-| 1 | the gap along the road from the car's centre to its nearer end / ``ray_range``: + ahead, - behind, 0 alongside (1 in an empty slot) | [-1, 1] |
+| 1 | the gap along the road from the car's centre to its nearer end / the list's reach: + ahead, - behind, 0 alongside (1 in an empty slot) | [-1, 1] |
 | 2 | its left edge across the road, from the centreline / half the road's width (+ = left) | [-1, 1] |
 | 3 | its right edge, likewise | [-1, 1] |
 | 4 | its speed along the road / 50 m/s (0 for a box) | [-1, 1] |
 
 ``observe_route``'s first reading is the car's own place in the same frame. The slots are in
-order of the gap's size, nearest first. An object is listed when its gap is within
-``ray_range`` ahead or ``BEHIND`` metres behind and a wall does not hide its centre from the
-car's (other objects do not hide one another: a perception stack tracks what it has seen).
+order of the gap's size, nearest first. An object is listed when its gap is within the list's
+reach ahead (``object_range``, by default ``ray_range``: a radar may see farther than the rays)
+or ``BEHIND`` metres behind, and a wall does not hide its centre from the car's (other objects
+do not hide one another: a perception stack tracks what it has seen).
 The episode's ``sensor_noise`` (metres) blurs the gap and the place across the road, and an
 object is missed at a step with the ``sensor_dropout`` probability, as a ray is. A box is
 tracked: it does not move, so a tracker's estimate of it is the mean of its readings so far,
@@ -53,9 +54,10 @@ class ObjectList:
     """The object readings of one world: its boxes (static, measured once) and its traffic
     (read from the fleet at every step)."""
 
-    def __init__(self, track: Track, obstacles, sensor: RaySensor, count: int, car_length: float, car_width: float):
+    def __init__(self, track: Track, obstacles, sensor: RaySensor, count: int, car_length: float, car_width: float,
+                 reach: float | None = None):
         self.count = count
-        self.range = sensor.ray_range
+        self.range = reach or sensor.ray_range
         self._L = L = track.length
         self._hw = track.half_width
         self._track = track

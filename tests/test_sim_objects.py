@@ -14,13 +14,13 @@ RADIUS, WIDTH = 60.0, 10.0
 EMPTY = [0.0, 1.0, 0.0, 0.0, 0.0]
 
 
-def _circle() -> Track:
+def _circle(radius=RADIUS) -> Track:
     a = np.linspace(0, 2 * np.pi, 96, endpoint=False)
-    return Track.from_points("circle", WIDTH, np.stack([RADIUS * np.cos(a), RADIUS * np.sin(a)], axis=1))
+    return Track.from_points("circle", WIDTH, np.stack([radius * np.cos(a), radius * np.sin(a)], axis=1))
 
 
-def _env(count=2, **kwargs):
-    return gym.make("drivesim/Track-v0", track=_circle(), observe_objects=count, **kwargs)
+def _env(count=2, radius=RADIUS, **kwargs):
+    return gym.make("drivesim/Track-v0", track=_circle(radius), observe_objects=count, **kwargs)
 
 
 def _slots(obs, count):
@@ -83,6 +83,21 @@ def test_out_of_range_objects_are_not_listed():
     env = _env(count=1, obstacles=[{"s": 52.0 + 10.0, "offset": 3.0, "length": 1.0, "width": 1.0}], ray_range=50.0)
     obs, _ = env.reset(seed=0)
     assert _slots(obs, 1)[0].tolist() == EMPTY
+
+
+def test_object_range_reaches_past_the_rays_and_scales_the_gap_without_changing_the_rays():
+    box = [{"s": 80.0, "offset": 3.0, "length": 1.0, "width": 1.0}]  # a 300 m circle: no wall hides it
+    short, _ = _env(count=1, radius=300.0, obstacles=box).reset(seed=0)
+    far_env = _env(count=1, radius=300.0, obstacles=box, object_range=90.0)
+    far, _ = far_env.reset(seed=0)
+    slot = _slots(far, 1)[0]
+    assert slot[0] == pytest.approx(KIND_BOX)
+    assert slot[1] * 90.0 == pytest.approx(80.0 - 0.5 - _car_s(far_env), abs=0.1)  # of object_range, not ray_range
+    assert _slots(short, 1)[0].tolist() == EMPTY
+    assert far[:-OBJECT_DIMS].tolist() == short[:-OBJECT_DIMS].tolist()  # the rays still reach 50 m
+    with pytest.raises(EnvConfigError, match="object_range"):
+        _env(object_range=-1.0)
+    assert observation_settings({"observe_objects": 4, "object_range": 90.0}) == {"observe_objects": 4, "object_range": 90.0}
 
 
 def test_sensor_noise_blurs_the_readings_reproducibly_and_changes_nothing_else():
