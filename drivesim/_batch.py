@@ -47,6 +47,7 @@ def is_fast(env) -> bool:
     """True when this episode of ``env`` (a DriveEnv just reset) runs on the fast path."""
     cfg = env.config
     extra_readings = cfg.ray_hit_info or cfg.observe_motion or cfg.observe_grip or cfg.observe_route or cfg.observe_objects
+    extra_readings = extra_readings or cfg.observe_width
     return FAST_PATH_AVAILABLE and env.fleet is None and not extra_readings and env.render_mode is None
 
 

@@ -321,6 +321,9 @@ class EnvConfig:
                                                       "perception stack's object list gives them (see "
                                                       "`drivesim.objects`): per object what it is, the gap along the "
                                                       "road, its edges across it and its speed; 0 = none")
+    observe_width: bool = setting(False, Flag(), "add to the observation the road's width as the map gives it: metres "
+                                                 "/ 20, clipped to [0, 1] (whether a car ahead can be passed hangs on "
+                                                 "decimetres of it, which the rays give only through their noise)")
     object_range: float = setting(0.0, Real(0.0, 1000.0), "how far ahead the object list (`observe_objects`) reaches, "
                                                           "metres (the normalising constant of its gaps), as a radar's "
                                                           "range may exceed the rays'; 0 = `ray_range`")
@@ -414,7 +417,7 @@ class EnvConfig:
 #: the settings of the car's sensors, which shape the observation and change nothing in the world:
 #: a policy trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
 OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects",
-                        "object_range", "num_rays", "fov", "ray_range", "ray_layout")
+                        "observe_width", "object_range", "num_rays", "fov", "ray_range", "ray_layout")
 _DEFAULTS = {f.name: f.default for f in fields(EnvConfig) if f.name in OBSERVATION_SETTINGS}
 
 

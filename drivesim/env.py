@@ -56,6 +56,8 @@ MOTION_YAW_RATE = 3.0  # rad/s
 MOTION_SIDE_SPEED = 10.0  # m/s
 #: ``observe_grip``'s scale: the grip multiplier over this reads [0, 1] (grip above 2x dry is clipped)
 GRIP_SCALE = 2.0
+#: ``observe_width``'s scale, metres: the widest generated road (14 m) reads 0.7
+WIDTH_SCALE = 20.0
 
 
 class DriveEnv(gym.Env):
@@ -98,7 +100,8 @@ class DriveEnv(gym.Env):
     ``observe_objects=N`` then appends ``OBJECT_DIMS`` (5) per object for the N nearest boxes and
     cars (:mod:`drivesim.objects`, a perception stack's object list): what it is, the gap along
     the road / ``object_range`` (0: ``ray_range``), its left and right edges from the centreline / half the width, and
-    its speed / 50 m/s (an empty slot reads 0, 1, 0, 0, 0).
+    its speed / 50 m/s (an empty slot reads 0, 1, 0, 0, 0);
+    ``observe_width`` then appends 1: the road's width / 20 m, clipped to [0, 1] (a map's lane data).
 
     ## Reward
 
@@ -437,6 +440,8 @@ class DriveEnv(gym.Env):
         if self.objects is not None:
             obs = np.concatenate([obs, self.objects.readings(self.progress.s, x, y, self.fleet, self.np_random,
                                                              self._sensor_noise, self._sensor_dropout)])
+        if cfg.observe_width:
+            obs = np.concatenate([obs, np.array([min(self.track.width / WIDTH_SCALE, 1.0)], np.float32)])
         if clearance is None:
             clearance = self._clearance(x, y, ang)
         return obs, clearance
@@ -573,7 +578,8 @@ def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
                          + ([-np.ones(MOTION_DIMS)] if cfg.observe_motion else [])
                          + ([np.zeros(1)] if cfg.observe_grip else [])
                          + ([-np.ones(ROUTE_DIMS)] if cfg.observe_route else [])
-                         + ([np.tile(OBJECT_LOW, cfg.observe_objects)] if cfg.observe_objects else []))
+                         + ([np.tile(OBJECT_LOW, cfg.observe_objects)] if cfg.observe_objects else [])
+                         + ([np.zeros(1)] if cfg.observe_width else []))
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)

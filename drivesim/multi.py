@@ -29,7 +29,7 @@ put back at once on the freest stretch of the track (same-step autoreset).
 
 Not yet supported here (refused with an error naming the setting): ``render_mode``,
 ``randomize``, ``ray_hit_info``, ``observe_motion``, ``observe_grip``, ``observe_route``,
-``observe_objects``.
+``observe_objects``, ``observe_width``.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ MAX_CARS = 32
 #: a finished car is parked this far outside the world's bounds (nothing reaches it there)
 _PARK = 1.0e4
 _UNSUPPORTED = {"render_mode": None, "ray_hit_info": False, "observe_motion": False, "observe_grip": False, "observe_route": False,
-                "observe_objects": 0}
+                "observe_objects": 0, "observe_width": False}
 
 
 def parallel_env(num_cars: int = 2, **env_kwargs: Any) -> "MultiCarEnv":

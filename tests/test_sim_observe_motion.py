@@ -1,4 +1,4 @@
-"""``observe_motion``: the yaw rate, sideways velocity and last command in the observation."""
+"""``observe_motion``, ``observe_grip``, ``observe_width``: what the car knows of itself and the road."""
 
 import gymnasium as gym
 import numpy as np
@@ -7,7 +7,7 @@ import pytest
 import drivesim
 
 from drivesim import observation_settings
-from drivesim.env import GRIP_SCALE, MOTION_DIMS
+from drivesim.env import GRIP_SCALE, MOTION_DIMS, WIDTH_SCALE
 
 
 def test_off_by_default_and_on_it_appends_four_readings_and_changes_nothing_else():
@@ -68,3 +68,23 @@ def test_observe_grip_is_an_observation_setting_that_multicar_refuses():
     assert observation_settings({"num_rays": 32, "fov": 180.0, "friction": 0.3}) == {"num_rays": 32, "fov": 180.0}
     with pytest.raises(ValueError, match="observe_grip"):
         drivesim.parallel_env(num_cars=2, track="oval", observe_grip=True)
+
+
+def test_observe_width_appends_the_road_width_of_the_episode_and_changes_nothing_else():
+    plain = gym.make("drivesim/RandomTrack-v0", randomize="full")
+    rich = gym.make("drivesim/RandomTrack-v0", randomize="full", observe_width=True)
+    assert rich.observation_space.shape == (plain.observation_space.shape[0] + 1,)
+    widths = set()
+    for seed in range(4):  # randomize narrows the road at each reset: the reading follows it
+        o1, _ = plain.reset(seed=seed)
+        o2, _ = rich.reset(seed=seed)
+        width = rich.unwrapped.track.width
+        assert np.array_equal(o1, o2[:-1]) and o2[-1] == pytest.approx(width / WIDTH_SCALE)
+        s1, s2 = plain.step(np.array([0.0, 1.0], np.float32)), rich.step(np.array([0.0, 1.0], np.float32))
+        assert np.array_equal(s1[0], s2[0][:-1]) and s2[0][-1] == pytest.approx(width / WIDTH_SCALE)
+        assert rich.observation_space.contains(s2[0])
+        widths.add(round(width, 3))
+    assert len(widths) == 4
+    assert observation_settings({"observe_width": True}) == {"observe_width": True}
+    with pytest.raises(ValueError, match="observe_width"):
+        drivesim.parallel_env(num_cars=2, track="oval", observe_width=True)
