@@ -211,7 +211,7 @@ class DriveEnv(gym.Env):
         self.route = RoutePreview(self.track) if cfg.observe_route else None
         p = self.car_params
         self.objects = ObjectList(self.track, self.obstacles, self.sensor, cfg.observe_objects, p.length,
-                                  p.width, cfg.object_range or cfg.ray_range) if cfg.observe_objects else None
+                                  p.width, cfg.object_range) if cfg.observe_objects else None
         cars = resolve_traffic(cfg, self.track, self.track.start_pose, self.car_params)
         self._make_fleet(cars)
         self._ray_hit = np.full(cfg.num_rays, -1, dtype=np.int64)  # per ray, the traffic car it sees

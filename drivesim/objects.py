@@ -55,9 +55,9 @@ class ObjectList:
     (read from the fleet at every step)."""
 
     def __init__(self, track: Track, obstacles, sensor: RaySensor, count: int, car_length: float, car_width: float,
-                 reach: float | None = None):
+                 reach: float = 0.0):
         self.count = count
-        self.range = reach or sensor.ray_range
+        self.range = reach or sensor.ray_range  # how far ahead it lists objects (``object_range``; 0: the rays')
         self._L = L = track.length
         self._hw = track.half_width
         self._track = track
