@@ -61,7 +61,8 @@ def add_regress_parser(subparsers) -> None:
     who.add_argument("--driver", choices=["reference", "random", "zero"], default=None,
                      help="a built-in driver (default: reference)")
     who.add_argument("--checkpoint", metavar="PATH",
-                     help="drive with a trained checkpoint (agents.load_policy), or 'pretrained' for the shipped driver")
+                     help="drive with a trained checkpoint (agents.load_policy), or 'pretrained' for the shipped driver; "
+                          "several, comma-separated, drive as one: the mean of their actions (an ensemble)")
     p.add_argument("--baseline", metavar="FILE",
                    help="compare with this baseline (default: the suite's, when recorded with the same driver)")
     p.add_argument("--update-baseline", action="store_true",
@@ -89,40 +90,50 @@ def add_regress_parser(subparsers) -> None:
     p.set_defaults(func=run_regress)
 
 
-def _checkpoint_policy(path: str, env):
-    """Driver factory for a checkpoint (module level, so that worker processes can unpickle
-    it). An env of other spaces than the checkpoint's (agents.check_compatible, here in the
-    CLI because scenarios never imports agents) is not applicable: the run is skipped."""
+def _checkpoint_policy(paths: tuple[str, ...], env):
+    """Driver factory for a checkpoint, or an ensemble of several driven as one by their mean
+    action (module level, so that worker processes can unpickle it). An env of other spaces than
+    the checkpoints' (agents.check_compatible, here in the CLI because scenarios never imports
+    agents) is not applicable: the run is skipped."""
     import agents
     from scenarios.drivers import NotApplicable
 
-    policy = agents.load_policy(path)
+    members = [agents.load_policy(path) for path in paths]
     try:
-        agents.check_compatible(policy, env, env.spec.id if env.spec else "this scenario's env")
+        for policy in members:
+            agents.check_compatible(policy, env, env.spec.id if env.spec else "this scenario's env")
     except agents.CheckpointError as err:
         raise NotApplicable(str(err)) from None
-    return policy
+    return members[0] if len(members) == 1 else agents.MeanPolicy(members)
 
 
-def _checkpoint_driver(path: str):
+def _checkpoint_driver(spec: str):
     from scenarios import Driver
 
-    from drivesim_cli.checkpoints import PRETRAINED, resolve_checkpoint
+    from drivesim_cli.checkpoints import PRETRAINED, resolve_checkpoint, split_checkpoints
 
     from agents import load_policy
 
     from drivesim import observation_settings
 
-    p = resolve_checkpoint(path)
-    try:
-        policy = load_policy(str(p))  # fail early, in this process, on a bad file
-    except Exception as err:  # noqa: BLE001
-        raise CLIError(f"--checkpoint {path}: cannot load: {err}") from None
+    paths, settings = [], None
+    for name in split_checkpoints(spec, "--checkpoint"):
+        p = resolve_checkpoint(name)
+        try:
+            policy = load_policy(str(p))  # fail early, in this process, on a bad file
+        except Exception as err:  # noqa: BLE001
+            raise CLIError(f"--checkpoint {name}: cannot load: {err}") from None
+        # the readings it was trained with (observe_motion...) are added to every drivesim scenario's env
+        readings = tuple(sorted(observation_settings(policy.env_kwargs).items()))
+        if settings is not None and readings != settings:
+            raise CLIError(f"--checkpoint {spec}: {name} was trained with other readings than {paths[0].name}'s "
+                           f"({dict(readings)} against {dict(settings)}); an ensemble's members must see the same "
+                           "observation")
+        paths.append(p.resolve())
+        settings = readings
     # a shipped checkpoint is named as such, so that its suite's baseline matches it
-    name = path if path in PRETRAINED else "checkpoint"
-    # the readings it was trained with (observe_motion...) are added to every drivesim scenario's env
-    settings = tuple(sorted(observation_settings(policy.env_kwargs).items()))
-    return Driver(name, functools.partial(_checkpoint_policy, str(p.resolve())), settings)
+    name = spec if spec in PRETRAINED else "checkpoint" if len(paths) == 1 else "ensemble"
+    return Driver(name, functools.partial(_checkpoint_policy, tuple(str(p) for p in paths)), settings)
 
 
 def run_regress(args) -> int:

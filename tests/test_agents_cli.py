@@ -76,5 +76,5 @@ def test_eval_and_regress_refuse_a_checkpoint_made_for_other_spaces(tmp_path, ca
     env = gym.make("drivesim/Track-v0")
     # in regress, a scenario of other spaces is not applicable to the checkpoint (skipped, issue 9)
     with pytest.raises(NotApplicable, match="does not match env 'drivesim/Track-v0'.*trained on 'CartPole-v1'"):
-        _checkpoint_policy(str(out / "checkpoint.pt"), env)
+        _checkpoint_policy((str(out / "checkpoint.pt"),), env)
     env.close()

@@ -204,3 +204,25 @@ def test_a_checkpoint_trained_with_extra_readings_gets_them_in_every_drivesim_sc
     assert main(["eval", "--checkpoint", str(tmp_path / "cp"), "--episodes", "1",
                  "--env-kwargs", '{"track": "hairpins", "ray_layout": "forward"}']) == 2
     assert "trained with ray_layout='uniform', but the env has ray_layout='forward'" in capsys.readouterr().err
+
+
+def test_an_ensemble_of_checkpoints_drives_as_one_and_its_members_must_share_their_readings(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "oval.toml").write_text('name = "oval"\nscenarios = ["lap-oval"]\n')
+    for name, kwargs in (("a", '{"track": "oval"}'), ("b", '{"track": "oval", "observe_motion": true}')):
+        assert main(["train", "--env", "drivesim/Track-v0", "--algo", "hybrid", "--steps", "64", "--out",
+                     str(tmp_path / name), "--env-kwargs", kwargs, *TINY]) == 0
+    capsys.readouterr()
+    a = str(tmp_path / "a")
+    assert regress(capsys, "--suite", str(tmp_path / "oval.toml"), "--checkpoint", a)[0] in (0, 1)
+    single = json.loads((tmp_path / "runs" / "regress" / "oval.checkpoint.json").read_text())
+    # the mean of a checkpoint's action with itself is its action: the same runs, step for step
+    assert regress(capsys, "--suite", str(tmp_path / "oval.toml"), "--checkpoint", f"{a},{a}")[0] in (0, 1)
+    both = json.loads((tmp_path / "runs" / "regress" / "oval.ensemble.json").read_text())
+    assert [r["metrics"] for r in both["runs"]] == [r["metrics"] for r in single["runs"]]
+    assert all(r["metrics"]["steps"] > 0 for r in both["runs"])
+    # members that see different observations cannot be averaged: refused by name, before any run
+    code, _, err = regress(capsys, "--suite", str(tmp_path / "oval.toml"), "--checkpoint", f"{a},{tmp_path / 'b'}")
+    assert code == 2 and "was trained with other readings" in err and "observe_motion" in err
+    code, _, err = regress(capsys, "--suite", str(tmp_path / "oval.toml"), "--checkpoint", f"{a},")
+    assert code == 2 and "names an empty checkpoint" in err
