@@ -32,6 +32,7 @@ from . import _batch_kernels as K
 from ._fleet_kernels import C_STEER, C_STEER_CMD, C_THROTTLE, N_CTRL, N_CONSTS
 from .car import tyre_constants
 from .chipmunk import BATCH_AVAILABLE, ffi, lib
+from .config import extra_readings
 from .world import CONTACT_KINDS, WALL_RADIUS
 
 __all__ = ["BatchCore", "FAST_PATH_AVAILABLE", "pack_geometry", "is_fast"]
@@ -46,9 +47,7 @@ _KIND = {k: j for j, k in enumerate(CONTACT_KINDS)}
 def is_fast(env) -> bool:
     """True when this episode of ``env`` (a DriveEnv just reset) runs on the fast path."""
     cfg = env.config
-    extra_readings = cfg.ray_hit_info or cfg.observe_motion or cfg.observe_grip or cfg.observe_route or cfg.observe_objects
-    extra_readings = extra_readings or cfg.observe_width
-    return FAST_PATH_AVAILABLE and env.fleet is None and not extra_readings and env.render_mode is None
+    return FAST_PATH_AVAILABLE and env.fleet is None and not extra_readings(cfg) and env.render_mode is None
 
 
 def _addr(cdata) -> int:

@@ -31,7 +31,7 @@ import numpy as np
 from .sensors import RAY_LAYOUTS
 from .tracks import GENERATORS, Obstacle, Track, TrackError, parse_start, split_generated
 
-__all__ = ["EnvConfig", "EnvConfigError", "UnknownSettingError", "markdown_table", "OBSERVATION_SETTINGS",
+__all__ = ["EnvConfig", "EnvConfigError", "EXTRA_READINGS", "extra_readings", "UnknownSettingError", "markdown_table", "OBSERVATION_SETTINGS",
            "observation_settings", "readings_mismatch"]
 
 
@@ -419,6 +419,14 @@ class EnvConfig:
 OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects",
                         "observe_width", "object_range", "num_rays", "fov", "ray_range", "ray_layout")
 _DEFAULTS = {f.name: f.default for f in fields(EnvConfig) if f.name in OBSERVATION_SETTINGS}
+#: the observation settings that append readings after the rays and the car's own three
+#: (``drive_spaces`` sizes them); the batched fast path and ``parallel_env`` give none of them
+EXTRA_READINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects", "observe_width")
+
+
+def extra_readings(config: EnvConfig) -> dict[str, Any]:
+    """The :data:`EXTRA_READINGS` that ``config`` turns on, with their values."""
+    return {k: getattr(config, k) for k in EXTRA_READINGS if getattr(config, k) != _DEFAULTS[k]}
 
 
 def observation_settings(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:

@@ -43,7 +43,7 @@ import pymunk
 from gymnasium.utils import seeding
 
 from .car import CAT_OBSTACLE, COLL_STATIC, COLL_TRAFFIC, CarParams
-from .config import EnvConfig, EnvConfigError
+from .config import EnvConfig, EnvConfigError, extra_readings
 from .env import _check_action as check_action, car_observation, drive_spaces, outline_clearance
 from .fleet import Fleet
 from .progress import Progress
@@ -64,8 +64,6 @@ GRID_SPACING = 8.0
 MAX_CARS = 32
 #: a finished car is parked this far outside the world's bounds (nothing reaches it there)
 _PARK = 1.0e4
-_UNSUPPORTED = {"render_mode": None, "ray_hit_info": False, "observe_motion": False, "observe_grip": False, "observe_route": False,
-                "observe_objects": 0, "observe_width": False}
 
 
 def parallel_env(num_cars: int = 2, **env_kwargs: Any) -> "MultiCarEnv":
@@ -82,9 +80,10 @@ class MultiCarEnv(ParallelEnv):
         if isinstance(num_cars, bool) or not isinstance(num_cars, (int, np.integer)) or not 1 <= num_cars <= MAX_CARS:
             raise EnvConfigError("num_cars", num_cars, f"must be an integer from 1 to {MAX_CARS}")
         self.config = cfg = EnvConfig.from_kwargs(env_kwargs, env_id="drivesim.parallel_env")
-        for key, plain in _UNSUPPORTED.items():
-            if getattr(cfg, key) != plain:
-                raise EnvConfigError(key, getattr(cfg, key), "not supported by drivesim.parallel_env yet")
+        unsupported = {**({"render_mode": cfg.render_mode} if cfg.render_mode else {}), **extra_readings(cfg)}
+        if unsupported:
+            key, value = next(iter(unsupported.items()))
+            raise EnvConfigError(key, value, "not supported by drivesim.parallel_env yet")
         if cfg.randomize.active:
             raise EnvConfigError("randomize", env_kwargs.get("randomize"), "not supported by drivesim.parallel_env yet")
         self.num_cars = n = int(num_cars)

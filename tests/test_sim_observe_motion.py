@@ -88,3 +88,29 @@ def test_observe_width_appends_the_road_width_of_the_episode_and_changes_nothing
     assert observation_settings({"observe_width": True}) == {"observe_width": True}
     with pytest.raises(ValueError, match="observe_width"):
         drivesim.parallel_env(num_cars=2, track="oval", observe_width=True)
+
+
+def test_every_setting_that_appends_readings_is_listed_so_the_fast_path_and_parallel_env_refuse_it():
+    from dataclasses import fields
+
+    from drivesim import _batch
+    from drivesim.config import EXTRA_READINGS, EnvConfig, extra_readings
+    from drivesim.env import drive_spaces
+
+    plain = EnvConfig()
+    base = drive_spaces(plain)[0].shape[0]
+    for f in fields(EnvConfig):  # every on/off or count setting, turned on: does the observation grow?
+        if f.name == "num_rays" or type(f.default) not in (bool, int) or f.default not in (False, 0):
+            continue
+        turned_on = EnvConfig(**{f.name: True if f.default is False else 2})
+        grows = drive_spaces(turned_on)[0].shape[0] > base
+        assert grows == (f.name in EXTRA_READINGS), f.name
+        if grows:
+            assert extra_readings(turned_on) == {f.name: getattr(turned_on, f.name)}
+    assert extra_readings(plain) == {}
+    env = gym.make("drivesim/Track-v0", track="oval", observe_grip=True).unwrapped
+    env.reset(seed=0)
+    assert not _batch.is_fast(env)  # the fast path computes the rays and the car's three readings only
+    env.close()
+    with pytest.raises(ValueError, match="observe_grip"):
+        drivesim.parallel_env(num_cars=2, track="oval", observe_grip=True)
