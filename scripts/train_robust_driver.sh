@@ -8,7 +8,8 @@
 # Each run's log is OUT/<run>.log. IMITATE_STEPS and IMITATE_ROUNDS (default 1000000 and 10) shrink it
 # for a try; the shipped driver is the default's. TRAIN_ARGS are added to every run (e.g.
 # "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run); TEACHER_ARGS only
-# to the five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep").
+# to the five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep"); DISTILL_ARGS only
+# to the distillation's (e.g. "--set hidden_sizes=[384,384]": the driver's own network).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -17,7 +18,7 @@ export OUT
 export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-10}
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
-export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-}
+export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-} DISTILL_ARGS=${DISTILL_ARGS:-}
 # WORLD (the --env-kwargs of every run) may be given to try another world
 export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 3, "switchback": 1}}'}
 
@@ -51,6 +52,6 @@ if ! printf '%s\n' 0 1 2 3 4 | xargs -P "$JOBS" -I{} bash -c 'imitate {} teacher
     exit 1
 fi
 teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," 0 1 2 3 4)
-imitate 1 driver --imitate-teacher "${teachers%,}"
+imitate 1 driver --imitate-teacher "${teachers%,}" $DISTILL_ARGS
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
 echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true, \"observe_objects\": 4}'" >&2

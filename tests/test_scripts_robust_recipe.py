@@ -18,7 +18,8 @@ def run(out: Path, **env):
 def test_the_recipe_distils_five_teachers_into_one_driver_and_keeps_a_used_directory(tmp_path):
     import agents
 
-    done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER_ARGS="--imitate-box-side keep")
+    done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER_ARGS="--imitate-box-side keep",
+               DISTILL_ARGS="--set hidden_sizes=[32,32]")
     assert done.returncode == 0, done.stderr
     teachers = [tmp_path / "robust" / f"teacher-seed{s}" / "imitation.pt" for s in range(5)]
     assert [agents.load_checkpoint(t)["counters"]["seed"] for t in teachers] == [0, 1, 2, 3, 4]
@@ -26,6 +27,9 @@ def test_the_recipe_distils_five_teachers_into_one_driver_and_keeps_a_used_direc
     assert all(agents.load_checkpoint(t)["collector"]["imitation_box_side"] == "keep" for t in teachers)
     driver = agents.load_checkpoint(tmp_path / "robust" / "driver" / "imitation.pt")
     assert "imitation_box_side" not in driver["collector"]
+    # DISTILL_ARGS shape the driver's run only: its own network, the teachers' left as the recipe's
+    assert driver["config"]["hidden_sizes"] == [32, 32]
+    assert all(agents.load_checkpoint(t)["config"]["hidden_sizes"] == [256, 256] for t in teachers)
     assert driver["counters"]["seed"] == 1 and driver["counters"]["imitation_steps"] == 2048
     assert driver["collector"]["imitation_teacher"] == ",".join(map(str, teachers))
     assert driver["env_kwargs"]["track_generator"] == {"random": 3, "switchback": 1}
