@@ -80,3 +80,36 @@ def test_an_ensemble_of_checkpoints_drives_their_mean_action_and_refuses_a_membe
         env.close()
     with pytest.raises(CLIError, match="empty checkpoint"):
         robust_driver.CheckpointDriver("pretrained,").paths()
+
+
+def test_stability_bench_judges_every_round_of_a_dagger_run_and_finds_the_worst_drop_after_the_target(tmp_path):
+    sys.path.insert(0, str(ROOT / "bench"))
+    try:
+        import robust_stability
+    finally:
+        sys.path.remove(str(ROOT / "bench"))
+    # the target's rule on a curve: from its first round at the target on, the worst evaluation's fall below it
+    assert robust_stability.stability([0.5, 0.92, 0.85, 0.95], 0.9) == {
+        "first_at_target": 1, "worst_after": 0.85, "drop_below_target": 0.9 - 0.85}
+    assert robust_stability.stability([0.5, 0.92, 0.95], 0.9)["drop_below_target"] == 0.0
+    assert robust_stability.stability([0.5, 0.6], 0.9)["first_at_target"] is None
+
+    from cli_run import TINY
+    from drivesim_cli import main
+
+    run = tmp_path / "dagger"
+    assert main(["train", "--env", "drivesim/RandomTrack-v0", "--algo", "hybrid", "--steps", "64", "--imitate", "512",
+                 "--imitate-rounds", "2", "--imitate-keep-rounds", "--out", str(run), *TINY]) == 0
+    out = tmp_path / "stability.json"
+    cmd = [sys.executable, str(ROOT / "bench" / "robust_stability.py"), "--runs", str(run), "--tracks", "1",
+           "--workers", "1", "--env-kwargs", '{"max_steps": 300}', "--json", str(out), "--plot", str(tmp_path / "s.png")]
+    done = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(out.read_text())
+    r = report["runs"][str(run)]
+    assert r["rounds"] == [1, 2] and r["labelled_steps"] == [256, 512] and len(r["completion"]) == 2
+    assert report["tracks"] == ["random:1000000", "random:1000000"]  # validation tracks by default
+    assert (tmp_path / "s.png").stat().st_size > 0 and "| first at 90% |" in done.stdout
+    # a directory without round checkpoints is refused by name, before any lap
+    done = subprocess.run(cmd[:3] + [str(tmp_path)] + cmd[4:], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode != 0 and "no imitation-round<k>.pt" in done.stderr
