@@ -60,6 +60,11 @@ def stability(curve: list[float], target: float) -> dict[str, Any]:
     return {"first_at_target": first, "worst_after": worst, "drop_below_target": max(0.0, target - worst)}
 
 
+def points(share: float) -> str:
+    n = round(100 * share)
+    return f"{n} point" + ("" if n == 1 else "s")
+
+
 def plot(path: Path, runs: dict[str, dict[str, Any]], reference: float, target: float, title: str) -> None:
     import matplotlib
 
@@ -68,7 +73,8 @@ def plot(path: Path, runs: dict[str, dict[str, Any]], reference: float, target: 
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, r in runs.items():
-        ax.plot([s / 1e6 for s in r["labelled_steps"]], [100 * c for c in r["completion"]], marker="o", label=name)
+        label = "/".join(Path(name).parts[-2:])  # e.g. orngw/driver: the run and its recipe's directory
+        ax.plot([s / 1e6 for s in r["labelled_steps"]], [100 * c for c in r["completion"]], marker="o", label=label)
     ax.axhline(100 * target, color="k", linestyle="--", linewidth=1, label=f"target {target:.0%}")
     ax.axhline(100 * (target - 0.1), color="k", linestyle=":", linewidth=1, label="10 points below it")
     ax.axhline(100 * reference, color="tab:gray", linewidth=1, label=f"reference driver {reference:.0%}")
@@ -130,7 +136,7 @@ def main() -> None:
     for run, r in results["runs"].items():
         at = "never" if r["first_at_target"] is None else f"round {r['rounds'][r['first_at_target']]}"
         worst = "-" if r["worst_after"] is None else f"{r['worst_after']:.0%}"
-        drop = "-" if r["drop_below_target"] is None else f"{100 * r['drop_below_target']:.0f} points"
+        drop = "-" if r["drop_below_target"] is None else points(r["drop_below_target"])
         print(f"| {run} | {' | '.join(f'{c:.0%}' for c in r['completion'])} | {at} | {worst} | {drop} |")
     reached = [r for r in results["runs"].values() if r["first_at_target"] is not None]
     worst_drop = max((r["drop_below_target"] for r in reached), default=None)
@@ -139,7 +145,7 @@ def main() -> None:
     results["met"] = met
     print(f"\n- [{'x' if met else ' '}] every run reaches {args.target:.0%} and none falls more than "
           f"{100 * args.max_drop:.0f} points below it later (runs reaching it: {len(reached)} of {len(results['runs'])}; "
-          f"worst drop: {'-' if worst_drop is None else f'{100 * worst_drop:.0f} points'})")
+          f"worst drop: {'-' if worst_drop is None else points(worst_drop)})")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2) + "\n")
