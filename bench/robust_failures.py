@@ -4,7 +4,7 @@ what state, and the driver's error against the reference driver's action, per ac
 situation (a box ahead, a car near, a clear road), on the states the driver itself reaches.
 
     .venv/bin/python bench/robust_failures.py --checkpoint pretrained-robust --tracks 100 \
-        --env-kwargs '{"observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4}' \
+        --env-kwargs '{"observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "object_range": 90.0, "observe_width": true}' \
         [--workers 2] [--json bench/results/robust_objects/shipped_failures.json]
 
 A failed lap is one that ends with a collision, or without a lap (truncated: stuck). The

@@ -164,7 +164,7 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
             print(f"  {label:18s} {path}")
     print("this recipe trains on plain generated tracks; how such a driver fares on wet roads, with noisy sensors, "
           "obstacles and traffic, and the robust driver for that world (--checkpoint pretrained-robust) with its "
-          "recipe (five 15-minute imitations of the reference driver, distilled into one network: about an hour on "
+          "recipe (five 15-minute imitations of the reference driver, distilled into one network: about 75 minutes on "
           "2 cores): drivesim_cli/pretrained/README.md")
     return outputs
 

@@ -9,7 +9,7 @@
 # for a try; the shipped driver is the default's. TRAIN_ARGS are added to every run (e.g.
 # "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run); TEACHER_ARGS only
 # to the five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep"); DISTILL_ARGS only
-# to the distillation's (e.g. "--set hidden_sizes=[384,384]": the driver's own network).
+# to the distillation's (default "--set hidden_sizes=[384,384]", the driver's own network; "" keeps 256x256).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -18,9 +18,10 @@ export OUT
 export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-10}
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
-export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-} DISTILL_ARGS=${DISTILL_ARGS:-}
+# the driver's own network is larger than its teachers' (384x384, under 1 MB): it fits their mean more closely
+export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-} DISTILL_ARGS=${DISTILL_ARGS---set hidden_sizes=[384,384]}
 # WORLD (the --env-kwargs of every run) may be given to try another world
-export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 3, "switchback": 1}}'}
+export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "object_range": 90.0, "observe_width": true, "track_generator": {"random": 3, "switchback": 1}}'}
 
 if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
     echo "train_robust_driver: $OUT is not empty; give a new directory" >&2
@@ -54,4 +55,4 @@ fi
 teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," 0 1 2 3 4)
 imitate 1 driver --imitate-teacher "${teachers%,}" $DISTILL_ARGS
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
-echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true, \"observe_objects\": 4}'" >&2
+echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true, \"observe_objects\": 4, \"object_range\": 90.0, \"observe_width\": true}'" >&2
