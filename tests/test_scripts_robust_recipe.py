@@ -44,3 +44,18 @@ def test_a_failed_teacher_stops_the_recipe_before_the_distillation(tmp_path):
     assert done.returncode == 1
     assert "teacher-seed0 failed" in done.stderr and "--imitate-rounds > 0" in done.stderr
     assert "the distillation needs all five" in done.stderr and not (tmp_path / "robust" / "driver").exists()
+
+
+def test_the_recipe_defaults_are_those_of_the_shipped_robust_driver():
+    import json
+    import re
+
+    import agents
+    from drivesim_cli.checkpoints import resolve_checkpoint
+
+    text = SCRIPT.read_text()
+    world = json.loads(re.search(r"export WORLD=\$\{WORLD:-'(.*)'\}", text).group(1))
+    shipped = agents.load_checkpoint(resolve_checkpoint("pretrained-robust"))
+    assert world == shipped["env_kwargs"]  # the script remakes the shipped file's world
+    distill = re.search(r"DISTILL_ARGS=\$\{DISTILL_ARGS---set hidden_sizes=(\[[0-9, ]+\])\}", text).group(1)
+    assert json.loads(distill) == shipped["config"]["hidden_sizes"] and shipped["counters"]["seed"] == 1
