@@ -65,7 +65,8 @@ def points(share: float) -> str:
     return f"{n} point" + ("" if n == 1 else "s")
 
 
-def plot(path: Path, runs: dict[str, dict[str, Any]], reference: float, target: float, title: str) -> None:
+def plot(path: Path, runs: dict[str, dict[str, Any]], reference: float, target: float, max_drop: float,
+         title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,7 +77,7 @@ def plot(path: Path, runs: dict[str, dict[str, Any]], reference: float, target: 
         label = "/".join(Path(name).parts[-2:])  # e.g. orngw/driver: the run and its recipe's directory
         ax.plot([s / 1e6 for s in r["labelled_steps"]], [100 * c for c in r["completion"]], marker="o", label=label)
     ax.axhline(100 * target, color="k", linestyle="--", linewidth=1, label=f"target {target:.0%}")
-    ax.axhline(100 * (target - 0.1), color="k", linestyle=":", linewidth=1, label="10 points below it")
+    ax.axhline(100 * (target - max_drop), color="k", linestyle=":", linewidth=1, label=f"{points(max_drop)} below it")
     ax.axhline(100 * reference, color="tab:gray", linewidth=1, label=f"reference driver {reference:.0%}")
     ax.set_xlabel("labelled steps (millions)")
     ax.set_ylabel("clean laps (%)")
@@ -104,9 +105,10 @@ def main() -> None:
     args = ap.parse_args()
     if not 0 < args.target <= 1 or not 0 <= args.max_drop <= 1:
         ap.error("--target must be in (0, 1] and --max-drop in [0, 1]")
-    runs = [Path(r.strip()) for r in args.runs.split(",")]
-    if not all(str(r) for r in runs):
+    names = [r.strip() for r in args.runs.split(",")]
+    if not all(names):  # before Path(): Path("") is the current directory
         ap.error(f"--runs {args.runs!r} names an empty run")
+    runs = [Path(r) for r in names]
     checkpoints = {str(r): round_checkpoints(r) for r in runs}  # every bad run fails before any lap
     base = json.loads(args.env_kwargs)
     spec = parse_randomize(args.randomize)
@@ -150,7 +152,7 @@ def main() -> None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     if args.plot:
-        plot(args.plot, results["runs"], reference, args.target,
+        plot(args.plot, results["runs"], reference, args.target, args.max_drop,
              f"clean laps after each DAgger round, {args.tracks} {args.track_set} tracks, randomize={json.dumps(spec)}")
         print(f"plot: {args.plot}")
 
