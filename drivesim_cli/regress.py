@@ -116,8 +116,9 @@ def _checkpoint_driver(spec: str):
 
     from drivesim import observation_settings
 
+    names = split_checkpoints(spec, "--checkpoint")
     paths, settings = [], None
-    for name in split_checkpoints(spec, "--checkpoint"):
+    for name in names:
         p = resolve_checkpoint(name)
         try:
             policy = load_policy(str(p))  # fail early, in this process, on a bad file
@@ -126,7 +127,7 @@ def _checkpoint_driver(spec: str):
         # the readings it was trained with (observe_motion...) are added to every drivesim scenario's env
         readings = tuple(sorted(observation_settings(policy.env_kwargs).items()))
         if settings is not None and readings != settings:
-            raise CLIError(f"--checkpoint {spec}: {name} was trained with other readings than {paths[0].name}'s "
+            raise CLIError(f"--checkpoint {spec}: {name} was trained with other readings than {names[0]}'s "
                            f"({dict(readings)} against {dict(settings)}); an ensemble's members must see the same "
                            "observation")
         paths.append(p.resolve())
