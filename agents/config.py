@@ -57,6 +57,7 @@ class CommonConfig:
     normalize_obs: bool = _f(True, "Normalise observations by a running mean/std (saved in checkpoints).")
     normalize_reward: bool = _f(False, "Scale rewards by the running std of the discounted return (as SB3's VecNormalize).")
     clip_obs: float = _f(10.0, "Clip normalised observations to [-clip_obs, clip_obs].")
+    obs_norm_min_std: float = _f(0.0, "Normalise by at least this std (0: none): a sparse reading (almost always 0, e.g. drivesim's closing speed of a ray that seldom meets a car) has a tiny running std, and divided by it every non-zero value would be clipped to its sign.")
     exploration: str = _f("gaussian", "Continuous actions only (a discrete action space ignores it): 'gaussian' (white noise, state-independent std) or 'gsde' (generalised state-dependent exploration, Raffin et al. 2022: noise = latent(s) @ W, W ~ N(0, exp(log_std)^2) redrawn every sde_sample_freq steps, so the noise is time-correlated and scales with the state's features).", ("gaussian", "gsde"))
     log_std_init: float = _f(0.0, "Continuous actions: initial log std (of the action noise, or of the gSDE weight noise).")
     sde_sample_freq: int = _f(-1, "gSDE: redraw the noise matrix W every this many steps, and at the start of each episode; -1 = only at the start of each episode.")
@@ -75,6 +76,8 @@ class CommonConfig:
         for name in positive:
             if hasattr(self, name) and not getattr(self, name) > 0:
                 raise ConfigError(f"config key '{name}': must be > 0, got {getattr(self, name)!r}")
+        if not (self.obs_norm_min_std >= 0.0 and math.isfinite(self.obs_norm_min_std)):
+            raise ConfigError(f"config key 'obs_norm_min_std': must be a number >= 0, got {self.obs_norm_min_std!r}")
         if not self.gamma <= 1.0:
             raise ConfigError(f"config key 'gamma': must be in (0, 1], got {self.gamma!r}")
         if not self.hidden_sizes or any(h <= 0 for h in self.hidden_sizes):

@@ -39,11 +39,16 @@ class RunningMeanStd:
 
 
 class ObsNormalizer:
-    """(obs - mean) / sqrt(var + eps), clipped; the identity when disabled."""
+    """(obs - mean) / max(sqrt(var + eps), min_std), clipped; the identity when disabled.
 
-    def __init__(self, shape: tuple[int, ...], enabled: bool = True, clip: float = 10.0):
+    ``min_std`` (0: none) keeps a sparse reading, one that is almost always 0 (a closing speed
+    on a ray that seldom hits a car), from being divided by a tiny running std: with it, every
+    non-zero value would land on the clip, and the reading would keep only its sign."""
+
+    def __init__(self, shape: tuple[int, ...], enabled: bool = True, clip: float = 10.0, min_std: float = 0.0):
         self.enabled = enabled
         self.clip = clip
+        self.min_std = float(min_std)
         self.rms = RunningMeanStd(shape)
 
     def update(self, obs: np.ndarray) -> None:
@@ -54,17 +59,24 @@ class ObsNormalizer:
         obs = np.asarray(obs, np.float32)
         if not self.enabled:
             return obs
-        out = (obs - self.rms.mean) / np.sqrt(self.rms.var + 1e-8)
+        std = np.sqrt(self.rms.var + 1e-8)
+        if self.min_std > 0.0:
+            std = np.maximum(std, self.min_std)
+        out = (obs - self.rms.mean) / std
         # np.clip, without its Python wrapper (max then min: the same values, NaN kept)
         np.maximum(out, -self.clip, out=out)
         return np.minimum(out, self.clip, out=out).astype(np.float32)
 
     def state_dict(self) -> dict:
-        return {"enabled": self.enabled, "clip": float(self.clip), "rms": self.rms.state_dict()}
+        state = {"enabled": self.enabled, "clip": float(self.clip), "rms": self.rms.state_dict()}
+        if self.min_std > 0.0:  # only then: the state (and the fingerprints over it) of a normaliser without one is unchanged
+            state["min_std"] = self.min_std
+        return state
 
     def load_state_dict(self, state: dict) -> None:
         self.enabled = bool(state["enabled"])
         self.clip = float(state["clip"])
+        self.min_std = float(state.get("min_std", 0.0))  # checkpoints before the key had none
         self.rms.load_state_dict(state["rms"])
 
 

@@ -47,7 +47,8 @@ def test_unknown_key_names_the_key():
 
 @pytest.mark.parametrize("key,value", [("lr", "fast"), ("n_epochs", 2.5), ("gamma", 1.5), ("clip_eps", 0.0),
                                        ("critic", "z"), ("multiplier", "adv"), ("hidden_sizes", [64, -1]),
-                                       ("normalize_obs", "yes"), ("batch_size", 10**6), ("exploration", "ou")])
+                                       ("normalize_obs", "yes"), ("batch_size", 10**6), ("exploration", "ou"),
+                                       ("obs_norm_min_std", -0.1), ("obs_norm_min_std", float("nan"))])
 def test_bad_values_name_the_key(key, value):
     with pytest.raises(ConfigError, match=f"'{key}'"):
         make_config("hybrid", {key: value})
@@ -95,3 +96,36 @@ def test_ac_config_fields_are_documented():
     import dataclasses
     for f in dataclasses.fields(ACConfig):
         assert f.metadata.get("doc"), f.name
+
+
+def test_obs_norm_min_std_keeps_a_sparse_readings_magnitude():
+    """A reading that is 0 in 999 of 1000 observations has a running std of about 0.01: divided by it,
+    0.2 and 0.6 both land on the clip. With ``obs_norm_min_std`` they stay apart; it is saved with the
+    statistics, and a normaliser without it keeps its old state (so no preset fingerprint moves)."""
+    import numpy as np
+
+    from agents.normalize import ObsNormalizer
+
+    data = np.zeros((1000, 2), np.float32)
+    data[:, 0] = np.linspace(0.0, 1.0, 1000)  # a dense reading: std about 0.29, above the floor
+    data[0, 1] = 0.3
+    plain, floored = ObsNormalizer((2,)), ObsNormalizer((2,), min_std=0.05)
+    for norm in (plain, floored):
+        norm.update(data)
+    probe = np.array([[0.5, 0.2], [0.5, 0.6]], np.float32)
+    assert plain(probe)[:, 1].tolist() == [10.0, 10.0]
+    out = floored(probe)
+    assert out[0, 1] == pytest.approx(0.2 / 0.05, rel=0.02) and out[1, 1] == 10.0  # 12, clipped
+    assert out[:, 0] == pytest.approx(plain(probe)[:, 0])  # a dense reading is normalised as before
+    assert "min_std" not in plain.state_dict()
+    again = ObsNormalizer((2,))
+    again.load_state_dict(floored.state_dict())
+    assert again.min_std == 0.05 and np.array_equal(again(probe), out)
+    again.load_state_dict(plain.state_dict())  # a state from before the key
+    assert again.min_std == 0.0
+    import gymnasium as gym
+
+    from agents.algorithms import make_agent
+
+    spaces = gym.spaces.Box(-1.0, 1.0, (2,), np.float32), gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    assert make_agent("hybrid", make_config("hybrid", {"obs_norm_min_std": 0.05}), *spaces).obs_norm.min_std == 0.05

@@ -33,7 +33,7 @@ class Agent:
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
         self.obs_dim = int(np.prod(observation_space.shape))
         self.actor = Actor(self.obs_dim, action_space, cfg.hidden_sizes, cfg.activation, cfg.ortho_init, cfg.exploration, cfg.log_std_init)
-        self.obs_norm = ObsNormalizer(observation_space.shape, cfg.normalize_obs, cfg.clip_obs)
+        self.obs_norm = ObsNormalizer(observation_space.shape, cfg.normalize_obs, cfg.clip_obs, cfg.obs_norm_min_std)
         self.reward_scaler = RewardScaler(cfg.num_envs, cfg.gamma, cfg.normalize_reward)
         self._noise: torch.Tensor | None = None  # gSDE exploration matrices, one per env
         self._noise_age = np.zeros(cfg.num_envs, np.int64)
