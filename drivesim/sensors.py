@@ -119,21 +119,26 @@ class RaySensor:
         c = math.cos(heading)
         s = math.sin(heading)
         r = self.ray_range
-        frac = np.ones(self.num_rays)
-        kind = np.zeros(self.num_rays)
-        for k, (dx, dy) in enumerate(self._dirs):
+        if _RAW:  # the query space's shapes are bare Chipmunk shapes: read the hit's filter
+            # lists, then one array each: a numpy scalar store per ray costs more than the query
+            frac, kind = [1.0] * self.num_rays, [float(HIT_NOTHING)] * self.num_rays
+            q, categories = _lib.cpSpaceSegmentQueryFirst, _lib.cpShapeGetFilter
+            sp, filt, info, null = self.space._space, self._cfilter, self._info, _ffi.NULL
+            start = (x, y)
+            for k, (dx, dy) in enumerate(self._dirs):
+                shape = q(sp, start, (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c)), 0.0, filt, info)
+                if shape != null:
+                    frac[k] = info.alpha
+                    kind[k] = float(HIT_OBSTACLE if categories(shape).categories & CAT_OBSTACLE else HIT_WALL)
+            return np.array(frac), np.array(kind)
+        frac = np.ones(self.num_rays)  # pragma: no cover
+        kind = np.zeros(self.num_rays)  # pragma: no cover
+        for k, (dx, dy) in enumerate(self._dirs):  # pragma: no cover
             end = (x + r * (dx * c - dy * s), y + r * (dx * s + dy * c))
-            if _RAW:  # the query space's shapes are bare Chipmunk shapes: read the hit's filter
-                shape = _lib.cpSpaceSegmentQueryFirst(self.space._space, (x, y), end, 0.0, self._cfilter, self._info)
-                if shape != _ffi.NULL:
-                    frac[k] = self._info.alpha
-                    cats = _lib.cpShapeGetFilter(shape).categories
-                    kind[k] = HIT_OBSTACLE if cats & CAT_OBSTACLE else HIT_WALL
-            else:  # pragma: no cover
-                hit = self.space.segment_query_first((x, y), end, 0.0, self.filter)
-                if hit is not None:
-                    frac[k] = hit.alpha
-                    kind[k] = HIT_OBSTACLE if hit.shape.filter.categories & CAT_OBSTACLE else HIT_WALL
+            hit = self.space.segment_query_first((x, y), end, 0.0, self.filter)
+            if hit is not None:
+                frac[k] = hit.alpha
+                kind[k] = HIT_OBSTACLE if hit.shape.filter.categories & CAT_OBSTACLE else HIT_WALL
         return frac, kind
 
     def wall_between(self, x0: float, y0: float, x1: float, y1: float) -> bool:
