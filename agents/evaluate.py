@@ -70,6 +70,14 @@ class MeanPolicy:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.batch(np.asarray(obs, np.float32).reshape(1, -1))[0]
 
+    @classmethod
+    def of(cls, members: list[DeterministicPolicy]) -> "DeterministicPolicy | MeanPolicy":
+        """One policy for ``members``: the member itself when there is one (its own actions, bit for
+        bit, so a lone checkpoint's trajectories are unchanged), else their mean."""
+        if not members:
+            raise ValueError("MeanPolicy.of: no members")
+        return members[0] if len(members) == 1 else cls(members)
+
 
 def load_policy(path: str | Path) -> DeterministicPolicy:
     """Load the deterministic policy of a checkpoint (file, or a run directory holding

@@ -72,7 +72,7 @@ class CheckpointDriver:
                 agents.check_compatible(policy, env, "drivesim/Track-v0")
         for name, policy in zip(split_checkpoints(self.checkpoint, "--checkpoint"), self._members):
             _check_readings(name, policy.env_kwargs, env)
-        return self._members[0] if len(self._members) == 1 else agents.MeanPolicy(self._members)
+        return agents.MeanPolicy.of(self._members)
 
 
 def _check_readings(checkpoint: str, trained_with: dict[str, Any], env) -> None:

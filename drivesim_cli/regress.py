@@ -104,7 +104,7 @@ def _checkpoint_policy(paths: tuple[str, ...], env):
             agents.check_compatible(policy, env, env.spec.id if env.spec else "this scenario's env")
     except agents.CheckpointError as err:
         raise NotApplicable(str(err)) from None
-    return members[0] if len(members) == 1 else agents.MeanPolicy(members)
+    return agents.MeanPolicy.of(members)
 
 
 def _checkpoint_driver(spec: str):

@@ -67,6 +67,10 @@ def test_an_ensemble_of_checkpoints_drives_their_mean_action_and_refuses_a_membe
 
     mean = agents.MeanPolicy([Fixed([1.0, -1.0]), Fixed([0.0, 0.5])])
     assert np.allclose(mean(np.zeros(3)), [0.5, -0.25]) and np.allclose(mean.batch(np.zeros((2, 3))), [[0.5, -0.25]] * 2)
+    lone = Fixed([0.25, 0.75])
+    assert agents.MeanPolicy.of([lone]) is lone  # a lone member drives as itself
+    with pytest.raises(ValueError, match="no members"):
+        agents.MeanPolicy.of([])
     env = gym.make("drivesim/Track-v0")
     try:
         obs, _ = env.reset(seed=0)
