@@ -24,6 +24,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 | `traffic_behaviour` | weights       | behaviour mix, e.g. ``{calm = 3, aggressive = 1}``            |
 | `stopped_in_lane`   | probability   | a ``stopped`` car stands in the road, beside a free 5 m lane, not on the shoulder |
 | `obstacle_centred`  | probability   | a box stands astride the centreline where the road leaves the free 5 m lane beside it |
+| `obstacle_cluster`  | probability   | the episode's boxes stand in one stretch, 25-37.5 m apart (road works, a spilled load), not spread round the lap |
 
 The presets, and the real conditions they stand for:
 
@@ -40,7 +41,7 @@ The presets, and the real conditions they stand for:
 | `traffic_speed`   | 10 - 15 m/s   | 8 - 20 m/s     | the cars' desired speeds: 36-54 km/h, a town road; full 29-72 km/h |
 | `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; now and then a car broken down on the shoulder |
 
-``track_scale`` (:mod:`drivesim.resize`), ``stopped_in_lane`` and ``obstacle_centred`` are in neither preset (so
+``track_scale`` (:mod:`drivesim.resize`), ``stopped_in_lane``, ``obstacle_centred`` and ``obstacle_cluster`` are in neither preset (so
 their draws are unchanged); a training table adds them
 (``{"base": "full", "track_scale": [1, 2]}``): generated tracks are 0.5-1 km round with bends
 of 12 m radius and more, where nothing is learnt above about 25 m/s; enlarged, they hold the
@@ -63,6 +64,9 @@ placed as a box is: on a road too narrow for it and a free lane, on the shoulder
 a table randomises both obstacles and traffic, each episode draws one of the two (even odds):
 with both, traffic queued behind the boxes and the reference driver lapped 20-45 % of the
 held-out tracks cleanly; with one or the other it laps them (see the README).
+
+Why this module is long: its docstring is the reference of every key and preset (some 70 lines),
+and every draw stays in this one module, where their fixed order can be read.
 """
 
 from __future__ import annotations
@@ -120,6 +124,7 @@ _BOUNDS: dict[str, tuple[bool, float, bool, float]] = {
     "traffic_speed": (False, 0.0, False, 40.0),
     "stopped_in_lane": (False, 0.0, False, 1.0),
     "obstacle_centred": (False, 0.0, False, 1.0),
+    "obstacle_cluster": (False, 0.0, False, 1.0),
 }
 #: the env settings a randomisation replaces (they may not be set as keywords as well)
 OVERRIDES = {"friction": "friction", "sensor_noise": "sensor_noise", "sensor_dropout": "sensor_dropout",
@@ -192,6 +197,7 @@ class Randomization:
     traffic_behaviour: tuple[tuple[str, float], ...] | None = None
     stopped_in_lane: tuple[float, float] | None = None
     obstacle_centred: tuple[float, float] | None = None
+    obstacle_cluster: tuple[float, float] | None = None
 
     @classmethod
     def parse(cls, value: Any) -> "Randomization":
@@ -231,7 +237,7 @@ class Randomization:
     def active(self) -> bool:
         """Whether anything is drawn at all (``"none"`` draws nothing; keys that only shape other draws don't count)."""
         return any(getattr(self, f.name) is not None for f in fields(self)
-                   if f.name not in ("name", "obstacle_size", "stopped_in_lane", "obstacle_centred"))
+                   if f.name not in ("name", "obstacle_size", "stopped_in_lane", "obstacle_centred", "obstacle_cluster"))
 
     def overridden_settings(self) -> set[str]:
         """The env keywords whose value this randomisation replaces at every reset."""
@@ -269,8 +275,10 @@ class Randomization:
         # the traffic model does not steer round boxes: an episode has obstacles or traffic
         hazard = ("traffic" if rng.random() < 0.5 else "obstacles") if traffic and self.obstacles is not None else None
         if self.obstacles is not None and hazard != "traffic":
-            out.obstacles = _place_obstacles(rng, out.track, int(rng.integers(self.obstacles[0], self.obstacles[1] + 1)),
-                                             self.obstacle_size, self.obstacle_centred)
+            count = int(rng.integers(self.obstacles[0], self.obstacles[1] + 1))
+            # drawn only when the key is given, so that every other table's draws are unchanged
+            cluster = self.obstacle_cluster is not None and bool(rng.random() < rng.uniform(*self.obstacle_cluster))
+            out.obstacles = _place_obstacles(rng, out.track, count, self.obstacle_size, self.obstacle_centred, cluster)
         if traffic:
             out.traffic = [] if hazard == "obstacles" else self._draw_traffic(rng, out.track, [])
         return out
@@ -376,16 +384,36 @@ def _spread(rng: np.random.Generator, track: Track, count: int, taken: list[floa
     if count <= 0:
         return []
     L = track.length
-    s0 = _start_s(track)
     free = L - START_CLEAR_AHEAD - START_CLEAR_BEHIND
     count = min(count, int(free // MIN_SPACING))
     if count <= 0:
         return []
     slot = free / count
+    ahead = [START_CLEAR_AHEAD + i * slot + MIN_SPACING / 2 + float(rng.uniform(0.0, slot - MIN_SPACING))
+             for i in range(count)]
+    return _clear_of(track, ahead, taken)
+
+
+def _clustered(rng: np.random.Generator, track: Track, count: int, taken: list[float]) -> list[float]:
+    """``obstacle_cluster``: ``count`` arc positions in one stretch of the lap that keeps clear of
+    the start, each :data:`MIN_SPACING` to 1.5 times that past the last (as many as fit)."""
+    if count <= 0:
+        return []
+    free = track.length - START_CLEAR_AHEAD - START_CLEAR_BEHIND
+    gaps = np.cumsum(np.concatenate([[0.0], rng.uniform(MIN_SPACING, 1.5 * MIN_SPACING, count - 1)]))
+    gaps = gaps[gaps <= free]
+    first = START_CLEAR_AHEAD + float(rng.uniform(0.0, free - gaps[-1]))
+    return _clear_of(track, [first + float(g) for g in gaps], taken)
+
+
+def _clear_of(track: Track, ahead: list[float], taken: list[float]) -> list[float]:
+    """Arc positions from distances ``ahead`` of the start: one within ``MIN_SPACING / 2`` of one in
+    ``taken`` moves on past it, and is dropped when that leaves the stretch clear of the start."""
+    L = track.length
+    s0 = _start_s(track)
     busy = sorted((t - s0) % L for t in taken)  # measured from the start, like r below
     out = []
-    for i in range(count):
-        r = START_CLEAR_AHEAD + i * slot + MIN_SPACING / 2 + float(rng.uniform(0.0, slot - MIN_SPACING))
+    for r in ahead:
         for t in busy:
             if abs(r - t) < MIN_SPACING / 2:
                 r = t + MIN_SPACING / 2
@@ -395,15 +423,16 @@ def _spread(rng: np.random.Generator, track: Track, count: int, taken: list[floa
 
 
 def _place_obstacles(rng: np.random.Generator, track: Track, count: int, size: tuple[float, float],
-                     centred: tuple[float, float] | None = None) -> list[dict]:
+                     centred: tuple[float, float] | None = None, cluster: bool = False) -> list[dict]:
     """``count`` boxes, each on one side of the road with :data:`PASSING_LANE` free beside it
     (a box is at most ``width - PASSING_LANE`` across), clear of the track's own obstacles.
     ``centred`` (``obstacle_centred``; only then drawing): the chance that a box stands astride the
-    centreline instead, lane kept, where a driver must choose a side (uniformly, 4.5 % of boxes do)."""
+    centreline instead, lane kept, where a driver must choose a side (uniformly, 4.5 % of boxes do).
+    ``cluster``: in one stretch (:func:`_clustered`), not spread round the lap."""
     hw = track.half_width
     own = [track.project(ob.x, ob.y)[1] for ob in track.obstacles]
     out = []
-    for s in _spread(rng, track, count, own):
+    for s in (_clustered if cluster else _spread)(rng, track, count, own):
         length = float(rng.uniform(*size))
         width = min(float(rng.uniform(*size)), max(0.0, track.width - PASSING_LANE))
         side = 1.0 if rng.random() < 0.5 else -1.0

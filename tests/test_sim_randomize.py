@@ -266,6 +266,41 @@ def test_obstacle_centred_puts_boxes_astride_the_centreline_beside_a_free_lane()
         gym.make("drivesim/Track-v0", randomize={"obstacles": 1, "obstacle_centred": -0.5})
 
 
+def test_obstacle_cluster_puts_an_episodes_boxes_in_one_stretch_that_the_reference_driver_laps():
+    """Spread round the lap, boxes are 100 m and more apart and the object list never holds more than
+    one; a slalom or road works put several in it at once (bench/RESULTS.md, thirteenth session)."""
+    from drivesim.randomize import MIN_SPACING
+
+    def gaps(table, seeds=range(12)):
+        env = gym.make("drivesim/RandomTrack-v0", randomize=table)
+        out, laps = [], 0
+        for seed in seeds:
+            obs, info = env.reset(seed=seed)
+            length = env.unwrapped.track.length
+            s = np.sort([box["s"] for box in info["randomization"]["obstacles"]])
+            steps = np.diff(np.concatenate([s, [s[0] + length]]))  # round the lap, the last back to the first
+            out.append(np.sort(steps)[:-1])  # all but the stretch without boxes
+            if seed < 3:
+                driver, done = drivesim.ReferenceDriver(env), False
+                while not done:
+                    obs, _, terminated, truncated, info = env.step(driver(obs))
+                    done = terminated or truncated or info["laps"] >= 1
+                laps += info["laps"] == 1 and info["collisions"] == 0
+        return out, laps
+
+    clustered, laps = gaps({"obstacles": 5, "obstacle_cluster": 1.0})
+    assert laps == 3
+    for steps in clustered:
+        assert len(steps) == 4 and np.all(steps >= MIN_SPACING - 1e-6) and np.all(steps <= 1.5 * MIN_SPACING + 1e-6)
+    spread, _ = gaps({"obstacles": 5}, seeds=range(3, 12))
+    assert np.median(np.concatenate(spread)) > 2 * MIN_SPACING
+    # off by default: the presets' draws are unchanged, and it only shapes the boxes' draws
+    assert Randomization.parse("full").obstacle_cluster is None
+    assert not Randomization.parse({"obstacle_cluster": 1.0}).active
+    with pytest.raises(ValueError, match=r"randomize.obstacle_cluster.*must lie in \[0, 1\]"):
+        gym.make("drivesim/Track-v0", randomize={"obstacles": 1, "obstacle_cluster": 2})
+
+
 def test_a_stopped_car_in_the_road_is_passed_by_the_reference_driver():
     env = gym.make("drivesim/Track-v0", track="oval", max_steps=1500,
                    randomize={"traffic": 2, "traffic_behaviour": "stopped", "stopped_in_lane": 1.0})
