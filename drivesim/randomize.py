@@ -400,6 +400,8 @@ def _clustered(rng: np.random.Generator, track: Track, count: int, taken: list[f
     if count <= 0:
         return []
     free = track.length - START_CLEAR_AHEAD - START_CLEAR_BEHIND
+    if free < 0.0:  # a track shorter than the start's clear stretch: no room, as in _spread
+        return []
     gaps = np.cumsum(np.concatenate([[0.0], rng.uniform(MIN_SPACING, 1.5 * MIN_SPACING, count - 1)]))
     gaps = gaps[gaps <= free]
     first = START_CLEAR_AHEAD + float(rng.uniform(0.0, free - gaps[-1]))
