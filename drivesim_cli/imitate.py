@@ -154,7 +154,7 @@ def ensemble_teacher(spec: str, env_id: str, env_kwargs: dict):
             policies.append(policy)
     finally:
         env.close()
-    ensemble = agents.MeanPolicy(policies)
+    ensemble = agents.MeanPolicy.of(policies)
     return lambda obs, episode_start: ensemble.batch(obs)
 
 

@@ -102,8 +102,10 @@ def test_obs_norm_min_std_keeps_a_sparse_readings_magnitude():
     """A reading that is 0 in 999 of 1000 observations has a running std of about 0.01: divided by it,
     0.2 and 0.6 both land on the clip. With ``obs_norm_min_std`` they stay apart; it is saved with the
     statistics, and a normaliser without it keeps its old state (so no preset fingerprint moves)."""
+    import gymnasium as gym
     import numpy as np
 
+    from agents.algorithms import make_agent
     from agents.normalize import ObsNormalizer
 
     data = np.zeros((1000, 2), np.float32)
@@ -123,9 +125,5 @@ def test_obs_norm_min_std_keeps_a_sparse_readings_magnitude():
     assert again.min_std == 0.05 and np.array_equal(again(probe), out)
     again.load_state_dict(plain.state_dict())  # a state from before the key
     assert again.min_std == 0.0
-    import gymnasium as gym
-
-    from agents.algorithms import make_agent
-
     spaces = gym.spaces.Box(-1.0, 1.0, (2,), np.float32), gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
     assert make_agent("hybrid", make_config("hybrid", {"obs_norm_min_std": 0.05}), *spaces).obs_norm.min_std == 0.05
