@@ -12,7 +12,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 | key                 | unit          | what is drawn at each reset                                   |
 |---------------------|---------------|---------------------------------------------------------------|
 | `track_scale`       | x track size  | the track scaled by this factor (0.5 <= x <= 3), the same width: above 1 longer straights and wider bends; below 1 tighter bends, down to half the width + 2 m of radius (the builtin hairpins: 7.5 m on a 10 m road) |
-| `width_scale`       | x track width | the track narrowed to this share of its width (0 < x <= 1)    |
+| `width_scale`       | x track width | the track's width times this (0 < x <= 2): below 1 narrowed; above 1 widened about its centreline, as far as its bends and side-by-side stretches leave room (:func:`drivesim.resize.widened`) |
 | `friction`          | x dry asphalt | tyre grip multiplier                                          |
 | `sensor_noise`      | m             | std of the Gaussian noise on every ray                        |
 | `sensor_dropout`    | probability   | a ray reads maximum range                                     |
@@ -79,7 +79,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .config import EnvConfigError
-from .resize import scaled
+from .resize import scaled, widened
 from .tracks import Obstacle, Track
 from .traffic import CAR_WIDTH, max_offset
 
@@ -113,7 +113,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 # key -> (integer?, low bound, low bound open?, high bound): the values a range may take
 _BOUNDS: dict[str, tuple[bool, float, bool, float]] = {
     "track_scale": (False, 0.5, False, 3.0),
-    "width_scale": (False, 0.0, True, 1.0),
+    "width_scale": (False, 0.0, True, 2.0),
     "friction": (False, 0.0, True, 2.0),
     "sensor_noise": (False, 0.0, False, 5.0),
     "sensor_dropout": (False, 0.0, False, 1.0),
@@ -262,7 +262,8 @@ class Randomization:
         if self.track_scale is not None:  # first: the presets, which do not scale, keep their draws
             out.track = scaled(track, float(rng.uniform(*self.track_scale)))
         if self.width_scale is not None:
-            out.track = narrowed(out.track, float(rng.uniform(*self.width_scale)))
+            share = float(rng.uniform(*self.width_scale))
+            out.track = narrowed(out.track, share) if share < 1.0 else widened(out.track, share)
         if self.friction is not None:
             out.friction = float(rng.uniform(*self.friction))
         if self.sensor_noise is not None:

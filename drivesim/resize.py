@@ -1,14 +1,16 @@
 """A track scaled about the origin with its width kept (``randomize``'s ``track_scale``):
-enlarged, longer straights and wider bends; shrunk, tighter bends, down to a drivable limit."""
+enlarged, longer straights and wider bends; shrunk, tighter bends, down to a drivable limit.
+And a track widened about its centreline (``width_scale`` above 1): room to pass, as on a
+multi-lane road."""
 
 from __future__ import annotations
 
 import math
 
 from .polyline import smoothed_curvature
-from .tracks import Obstacle, Track, TrackError
+from .tracks import MAX_WIDTH, Obstacle, Track, TrackError, check_edges
 
-__all__ = ["scaled", "shrunk", "SHRINK_MARGIN"]
+__all__ = ["scaled", "shrunk", "widened", "SHRINK_MARGIN"]
 
 #: a shrunk track's sharpest bend keeps this much radius beyond half the road's width, metres
 SHRINK_MARGIN = 2.0
@@ -56,6 +58,31 @@ def shrunk(track: Track, scale: float) -> Track:
                                  min_radius=track.half_width + SHRINK_MARGIN - 0.01)
     except TrackError:
         return track
+
+
+def widened(track: Track, scale: float) -> Track:
+    """``track`` at ``scale`` (> 1) times its width about the same centreline: its boxes, start
+    pose and traffic stay where they are, with more road beside them. The width grows only as far
+    as the sharpest bend keeps :data:`SHRINK_MARGIN` of radius inside the half width (as a shrunk
+    track's does); where two stretches of road run side by side (a switchback's legs) and the wider
+    walls would cross, the extra width is halved until they do not, up to 4 times, and the track is
+    kept as it is if they still do. ``info["randomization"]["width"]`` says which width was driven."""
+    if scale <= 1.0:
+        return track
+    sharpest = float(smoothed_curvature(track.centerline, absolute=True).max())  # as Track's own check measures it
+    half = min(track.half_width * scale, 1.0 / max(sharpest, 1e-12) - SHRINK_MARGIN, MAX_WIDTH / 2)
+    for _ in range(5):
+        if half <= track.half_width:
+            break
+        wide = Track(track.name, 2 * half, track.centerline, track.control_points, track.obstacles, track.start,
+                     track.description, track.source, track.traffic)
+        try:
+            check_edges(track.source or track.name, wide)
+        except TrackError:
+            half = (half + track.half_width) / 2
+            continue
+        return wide
+    return track
 
 
 def _scaled_point(track: Track, scale: float, s: float, lat: float) -> tuple[float, float, float]:

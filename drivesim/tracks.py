@@ -71,6 +71,7 @@ __all__ = [
     "GENERATORS",
     "parse_obstacles",
     "parse_start",
+    "check_edges",
     "check_start",
     "TRACK_DIR",
 ]
@@ -245,7 +246,7 @@ class Track:
         pts = catmull_rom_closed(raw, SAMPLE_SPACING) if smooth else densify(raw, SAMPLE_SPACING)
         _check_curvature(src, pts, raw, width, min_radius)
         track = cls(str(name), float(width), pts, raw, (), None, description, src)
-        _check_edges(src, track)
+        check_edges(src, track)
         track.obstacles = tuple(parse_obstacles(obstacles, track, src))
         if start is not None:
             track.start = parse_start(src, start)
@@ -353,7 +354,9 @@ def _check_curvature(src: str, pts: np.ndarray, raw: np.ndarray, width: float, m
         raise _err(src, "centerline", f"self-intersecting (it turns {math.degrees(total):.0f} degrees in all, not 360)")
 
 
-def _check_edges(src: str, track: Track) -> None:
+def check_edges(src: str, track: Track) -> None:
+    """Raise :class:`TrackError` where the track's walls cross (two stretches closer than its width, or a
+    bend too tight for it)."""
     left, right = track.edges(track.half_width + 0.25)
     n = len(left)
     p0 = np.concatenate([left, right])

@@ -40,7 +40,7 @@ def test_presets_parse_and_none_draws_nothing():
     ({"sensor_noise": [-0.1, 0.1]}, "sensor_noise", "must lie in [0, 5]"),
     ({"action_delay": [0, 1.5]}, "action_delay", "whole numbers"),
     ({"obstacles": [True, 2]}, "obstacles", "must be a number or [low, high]"),
-    ({"width_scale": [0.5, 1.2]}, "width_scale", "must lie in (0, 1]"),
+    ({"width_scale": [0.5, 2.2]}, "width_scale", "must lie in (0, 2]"),
     ({"traffic": [0, 100]}, "traffic", "must lie in [0, 32]"),
     ({"traffic_behaviour": {"reckless": 1.0}}, "traffic_behaviour", "unknown behaviour 'reckless'"),
     ({"traffic_behaviour": {"calm": 0, "aggressive": 0}}, "traffic_behaviour", "must not all be 0"),
@@ -393,3 +393,32 @@ def test_a_track_with_its_own_obstacles_is_not_shrunk():
     _, info = env.reset(seed=0)
     plain.reset(seed=0)
     assert info["randomization"]["length"] == pytest.approx(plain.unwrapped.track.length)
+
+
+def test_width_scale_above_one_widens_the_road_as_far_as_it_has_room_and_the_reference_passes_a_slow_car():
+    """Generated roads are 6-14 m wide with the full preset, where the reference driver mostly follows a slow
+    car; on a wider road it passes at speed (bench/RESULTS.md, fourteenth session)."""
+    from drivesim.resize import SHRINK_MARGIN, widened
+    from drivesim.tracks import check_edges, load_track
+
+    oval = load_track("oval")
+    assert widened(oval, 1.5).width == pytest.approx(21.0) and widened(oval, 1.0) is oval
+    for name in [f"switchback:{seed}" for seed in range(1, 9)] + ["hairpins"]:
+        track = load_track(name)
+        wide = widened(track, 2.0)
+        assert track.width <= wide.width <= 2 * track.width
+        check_edges(name, wide)  # its walls never cross, where two legs run side by side
+        assert _sharpest_radius(wide) >= wide.half_width + SHRINK_MARGIN - 1e-6
+    assert min(widened(load_track(f"switchback:{s}"), 2.0).width / load_track(f"switchback:{s}").width
+               for s in range(1, 9)) < 1.5  # some legs run too close for twice the width
+    # drawn per episode: the report names the width driven, and the reference driver passes a slow car on it
+    env = gym.make("drivesim/Track-v0", track="oval", max_steps=1500, traffic=[{"s": 200.0, "speed": 8.0,
+                   "desired_speed": 8.0, "overtake": False}], randomize={"width_scale": [1.3, 1.5]})
+    obs, info = env.reset(seed=0)
+    assert 1.3 - 1e-6 <= info["randomization"]["width_scale"] <= 1.5 + 1e-6
+    assert env.unwrapped.track.width == pytest.approx(info["randomization"]["width"])
+    driver, done = drivesim.ReferenceDriver(env), False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(driver(obs))
+        done = terminated or truncated or info["laps"] >= 1
+    assert info["laps"] == 1 and info["collisions"] == 0 and info["lap_times"][0] < 42.0
