@@ -48,15 +48,16 @@ def world(text: str) -> dict:
 
 def count(kwargs: dict, episodes: int) -> dict:
     env = ExpertLabels(gym.make("drivesim/RandomTrack-v0", **kwargs))
-    slots, reach = int(kwargs["observe_objects"]), float(kwargs.get("object_range") or env.unwrapped.config.ray_range)
+    cfg = env.unwrapped.config
+    slots, reach = cfg.observe_objects, env.unwrapped.objects.range
+    first = env.observation_space.shape[0] - slots * OBJECT_DIMS - int(cfg.observe_width)  # the list, then the width
     steps = passing = passes = following = 0
     for episode in tqdm(range(episodes), desc="episodes", leave=False):
         obs, info = env.reset(seed=7000 + episode)
-        first = len(obs) - slots * OBJECT_DIMS - (1 if kwargs.get("observe_width") else 0)
         was_passing = False
-        for _ in range(env.unwrapped.config.max_steps):
+        for _ in range(cfg.max_steps):
             listed = obs[first:first + slots * OBJECT_DIMS].reshape(slots, OBJECT_DIMS)
-            own_speed = obs[env.unwrapped.config.num_rays] * SPEED_SCALE
+            own_speed = obs[cfg.num_rays] * SPEED_SCALE  # the speed reading the driver sees
             cars = listed[(listed[:, 0] == KIND_CAR) & (listed[:, 4] > 0.02)]
             gap, closing = cars[:, 1] * reach, own_speed - cars[:, 4] * SPEED_SCALE
             now = bool(np.any((gap > -6) & (gap < 20) & (closing > 6)))
