@@ -368,8 +368,7 @@ def narrowed(track: Track, scale: float) -> Track:
     half = min(track.half_width, max(track.half_width * scale, need))
     if half >= track.half_width:
         return track
-    return Track(track.name, 2 * half, track.centerline, track.control_points, track.obstacles, track.start,
-                 track.description, track.source)
+    return track.with_width(2 * half)
 
 
 def _start_s(track: Track) -> float:

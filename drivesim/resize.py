@@ -74,8 +74,7 @@ def widened(track: Track, scale: float) -> Track:
     for _ in range(5):
         if half <= track.half_width:
             break
-        wide = Track(track.name, 2 * half, track.centerline, track.control_points, track.obstacles, track.start,
-                     track.description, track.source, track.traffic)
+        wide = track.with_width(2 * half)
         try:
             check_edges(track.source or track.name, wide)
         except TrackError:

@@ -50,7 +50,7 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -209,6 +209,11 @@ class Track:
         allp = np.concatenate([left, right])
         lo, hi = allp.min(axis=0) - margin, allp.max(axis=0) + margin
         return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+    def with_width(self, width: float) -> "Track":
+        """A copy ``width`` metres wide about the same centreline, everything else kept (its
+        obstacles, start and traffic too)."""
+        return replace(self, width=width)
 
     def with_obstacles(self, obstacles: Iterable[Obstacle]) -> "Track":
         """A copy with extra obstacles added."""

@@ -422,3 +422,19 @@ def test_width_scale_above_one_widens_the_road_as_far_as_it_has_room_and_the_ref
         obs, _, terminated, truncated, info = env.step(driver(obs))
         done = terminated or truncated or info["laps"] >= 1
     assert info["laps"] == 1 and info["collisions"] == 0 and info["lap_times"][0] < 42.0
+
+
+def test_width_scale_keeps_a_track_files_own_traffic(tmp_path):
+    """Narrowing rebuilt the track without its file's cars: the episode then had no traffic at all."""
+    oval = drivesim.tracks.load_track("oval")
+    points = ", ".join(f"[{x:.2f}, {y:.2f}]" for x, y in oval.centerline[::4])
+    path = tmp_path / "busy-oval.toml"
+    path.write_text(f'name = "busy-oval"\nwidth = {oval.width}\ncenterline = [{points}]\n\n'
+                    '[[traffic]]\ns = 100.0\nspeed = 8.0\n')
+    for share, width in ((0.7, 0.7 * oval.width), (1.2, 1.2 * oval.width), (None, oval.width)):
+        env = gym.make("drivesim/Track-v0", track=str(path),
+                       **({"randomize": {"width_scale": [share, share]}} if share else {}))
+        env.reset(seed=0)
+        track, fleet = env.unwrapped.track, env.unwrapped.fleet
+        assert track.width == pytest.approx(width)
+        assert fleet is not None and [car.s for car in fleet.cars] == [100.0], share
