@@ -12,7 +12,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 | key                 | unit          | what is drawn at each reset                                   |
 |---------------------|---------------|---------------------------------------------------------------|
 | `track_scale`       | x track size  | the track scaled by this factor (0.5 <= x <= 3), the same width: above 1 longer straights and wider bends; below 1 tighter bends, down to half the width + 2 m of radius (the builtin hairpins: 7.5 m on a 10 m road) |
-| `width_scale`       | x track width | the track's width times this (0 < x <= 2): below 1 narrowed; above 1 widened about its centreline, as far as its bends and side-by-side stretches leave room (:func:`drivesim.resize.widened`) |
+| `width_scale`       | x track width | the track's width times this (0 < x <= 2): below 1 narrowed; above 1 widened about its centreline, as far as its bends and side-by-side stretches leave room (:mod:`drivesim.resize`) |
 | `friction`          | x dry asphalt | tyre grip multiplier                                          |
 | `sensor_noise`      | m             | std of the Gaussian noise on every ray                        |
 | `sensor_dropout`    | probability   | a ray reads maximum range                                     |
@@ -79,7 +79,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .config import EnvConfigError
-from .resize import scaled, widened
+from .resize import narrowed, scaled, widened
 from .tracks import Obstacle, Track
 from .traffic import CAR_WIDTH, max_offset
 
@@ -263,7 +263,7 @@ class Randomization:
             out.track = scaled(track, float(rng.uniform(*self.track_scale)))
         if self.width_scale is not None:
             share = float(rng.uniform(*self.width_scale))
-            out.track = narrowed(out.track, share) if share < 1.0 else widened(out.track, share)
+            out.track = narrowed(out.track, share, PASSING_LANE) if share < 1.0 else widened(out.track, share)
         if self.friction is not None:
             out.friction = float(rng.uniform(*self.friction))
         if self.sensor_noise is not None:
@@ -353,24 +353,7 @@ class WorldDraw:
         return out
 
 
-# -- geometry ------------------------------------------------------------------------------
-def narrowed(track: Track, scale: float) -> Track:
-    """``track`` at ``scale`` times its width, but never so narrow that its start pose stops
-    fitting or that any of its own obstacles leaves less than :data:`PASSING_LANE` free.
-    Narrowing keeps a valid track valid (the walls only move inwards), so nothing is rebuilt."""
-    if scale >= 1.0:
-        return track
-    x, y, _ = track.start_pose
-    need = abs(track.project(x, y)[2]) + 1.0  # the car's half width plus a margin
-    for ob in track.obstacles:
-        lats = [track.project(cx, cy)[2] for cx, cy in ob.corners()]
-        need = max(need, min(PASSING_LANE + max(lats), PASSING_LANE - min(lats)))
-    half = min(track.half_width, max(track.half_width * scale, need))
-    if half >= track.half_width:
-        return track
-    return track.with_width(2 * half)
-
-
+# -- placing boxes and cars ------------------------------------------------------------------
 def _start_s(track: Track) -> float:
     x, y, _ = track.start_pose
     return track.project(x, y)[1]

@@ -1,7 +1,7 @@
 """A track scaled about the origin with its width kept (``randomize``'s ``track_scale``):
 enlarged, longer straights and wider bends; shrunk, tighter bends, down to a drivable limit.
-And a track widened about its centreline (``width_scale`` above 1): room to pass, as on a
-multi-lane road."""
+And a track narrowed or widened about its centreline (``width_scale``): below 1 a tighter road, above 1
+room to pass, as on a multi-lane road."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import math
 from .polyline import smoothed_curvature
 from .tracks import MAX_WIDTH, Obstacle, Track, TrackError, check_edges
 
-__all__ = ["scaled", "shrunk", "widened", "SHRINK_MARGIN"]
+__all__ = ["scaled", "shrunk", "narrowed", "widened", "SHRINK_MARGIN"]
 
 #: a shrunk track's sharpest bend keeps this much radius beyond half the road's width, metres
 SHRINK_MARGIN = 2.0
@@ -58,6 +58,24 @@ def shrunk(track: Track, scale: float) -> Track:
                                  min_radius=track.half_width + SHRINK_MARGIN - 0.01)
     except TrackError:
         return track
+
+
+def narrowed(track: Track, scale: float, passing_lane: float) -> Track:
+    """``track`` at ``scale`` times its width, but never so narrow that its start pose stops
+    fitting or that any of its own obstacles leaves less than ``passing_lane`` metres free
+    (:data:`drivesim.randomize.PASSING_LANE`).
+    Narrowing keeps a valid track valid (the walls only move inwards), so nothing is rebuilt."""
+    if scale >= 1.0:
+        return track
+    x, y, _ = track.start_pose
+    need = abs(track.project(x, y)[2]) + 1.0  # the car's half width plus a margin
+    for ob in track.obstacles:
+        lats = [track.project(cx, cy)[2] for cx, cy in ob.corners()]
+        need = max(need, min(passing_lane + max(lats), passing_lane - min(lats)))
+    half = min(track.half_width, max(track.half_width * scale, need))
+    if half >= track.half_width:
+        return track
+    return track.with_width(2 * half)
 
 
 def widened(track: Track, scale: float) -> Track:
