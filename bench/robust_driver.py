@@ -173,7 +173,7 @@ def main() -> None:
     ap.add_argument("--randomize", default="full", help="the randomised world: a preset name or a JSON table")
     ap.add_argument("--env-kwargs", default="{}", help="JSON: settings of both worlds (e.g. the observation's)")
     ap.add_argument("--generator", default="random", choices=GENERATORS,
-                    help="which generator's test tracks: 'random' (star-shaped, the targets') or 'switchback'")
+                    help="which generator's test tracks: 'random' (star-shaped, the targets'), 'switchback' or 'fast'")
     ap.add_argument("--track-set", choices=("test", "validation"), default="test",
                     help="'test' (seeds 2,000,000 and up: the targets') or 'validation' (1,000,000 and up: to choose a "
                          "driver, e.g. among seeds, without looking at the test tracks)")

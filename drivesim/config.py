@@ -168,8 +168,8 @@ class Custom:
 
 def _check_track(key: str, v: Any) -> Any:
     if not (v is None or isinstance(v, (str, os.PathLike, Track))):
-        raise EnvConfigError(key, v, "must be a built-in name, a path to a .toml file, a Track, 'random:SEED' or "
-                             "'switchback:SEED'")
+        raise EnvConfigError(key, v, "must be a built-in name, a path to a .toml file, a Track, 'random:SEED', "
+                             "'switchback:SEED' or 'fast:SEED'")
     generated = split_generated(v) if isinstance(v, str) else None
     if generated is not None:
         kind, seed_text = generated
@@ -292,10 +292,10 @@ class EnvConfig:
     """
 
     track: Any = setting("oval",
-                         Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"` or `\"switchback:SEED\"` (0 <= SEED < 2**63)"),
+                         Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"`, `\"switchback:SEED\"` or `\"fast:SEED\"` (0 <= SEED < 2**63)"),
                          "built-in track name, path to a `.toml` track file, a `drivesim.tracks.Track`, or a "
-                         "generated one: `\"random:SEED\"` (star-shaped) or `\"switchback:SEED\"` (hairpins in a "
-                         "row); not accepted by `RandomTrack-v0` (which draws one at every reset)")
+                         "generated one: `\"random:SEED\"` (star-shaped), `\"switchback:SEED\"` (hairpins in a "
+                         "row) or `\"fast:SEED\"` (long sweeping bends, `generate_fast_track`); not accepted by `RandomTrack-v0` (which draws one at every reset)")
     obstacles: Any = setting(None, Custom(_check_obstacles, "list of tables"),
                              "extra box obstacles, in the track-file format (`x, y` or `s, offset`; "
                              "`length, width, angle`); each must stand on the track and leave 2 m beside it")
@@ -379,9 +379,10 @@ class EnvConfig:
     track_seed_range: Any = setting((0, 1_000_000), Custom(_check_seed_range, "`(low, high)` integers, 0 <= low < high <= 2**63"),
                                     "`RandomTrack-v0` only: generator seeds are drawn from `[low, high)`")
     track_generator: Any = setting(
-        "random", Custom(_check_generator, "`\"random\"`, `\"switchback\"` or a table of weights"),
+        "random", Custom(_check_generator, "`\"random\"`, `\"switchback\"`, `\"fast\"` or a table of weights"),
         "`RandomTrack-v0` only: what draws each track: `\"random\"` (star-shaped, `generate_track`), "
-        "`\"switchback\"` (hairpins in a row, `drivesim.switchback`), or a table of weights such as "
+        "`\"switchback\"` (hairpins in a row, `drivesim.switchback`), `\"fast\"` (fast circuits of long "
+        "sweeping bends, `generate_fast_track`), or a table of weights such as "
         "`{random = 3, switchback = 1}` (one generator drawn per reset, then its seed)")
 
     def __post_init__(self) -> None:

@@ -649,7 +649,7 @@ class RandomTrackEnv(DriveEnv):
     reset, from a generator seed drawn from ``self.np_random`` in ``track_seed_range``
     (default ``[0, 1_000_000)``; held-out evaluation uses ``Track-v0`` with
     ``track="random:SEED"`` and SEED >= 1_000_000). The current seed is ``env.track_seed``, and
-    ``env.track.name`` (``"random:SEED"`` or ``"switchback:SEED"``) says which generator
+    ``env.track.name`` (``"random:SEED"``, ``"switchback:SEED"`` or ``"fast:SEED"``) says which generator
     (``track_generator``) drew it.
     """
 

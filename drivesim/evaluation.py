@@ -57,7 +57,7 @@ def randomized_settings(env_kwargs: dict[str, Any], randomize: Any) -> dict[str,
 
 def heldout_tracks(count: int, start: int = HELDOUT_SEED_START, generator: str = "random") -> list[str]:
     """``count`` generated tracks that ``RandomTrack-v0`` (default seed range) never trains on,
-    from ``generator`` (``"random"``: star-shaped; ``"switchback"``: hairpins in a row)."""
+    from ``generator`` (``"random"``: star-shaped; ``"switchback"``: hairpins in a row; ``"fast"``: long sweeping bends)."""
     if count < 1:
         raise ValueError(f"count={count!r}: need at least one held-out track")
     if generator not in GENERATORS:

@@ -66,6 +66,8 @@ __all__ = [
     "load_track",
     "list_tracks",
     "generate_track",
+    "generate_fast_track",
+    "FAST_MIN_RADIUS",
     "generator",
     "split_generated",
     "GENERATORS",
@@ -553,7 +555,7 @@ def _load_file(path: Path) -> Track:
 
 #: the track generators by name: ``"NAME:SEED"`` loads one, and ``RandomTrack-v0``'s
 #: ``track_generator`` draws from them
-GENERATORS = ("random", "switchback")
+GENERATORS = ("random", "switchback", "fast")
 
 
 def generator(kind: str):
@@ -564,6 +566,8 @@ def generator(kind: str):
         from .switchback import generate_switchback_track  # it builds on this module
 
         return generate_switchback_track
+    if kind == "fast":
+        return generate_fast_track
     raise ValueError(f"unknown track generator {kind!r} (known: {', '.join(GENERATORS)})")
 
 
@@ -583,24 +587,46 @@ def generate_track(seed: int) -> Track:
     driven clockwise or anticlockwise, starting at any control point; invalid draws are
     redrawn from the same seeded generator.
     """
+    seed = int(seed)
+    return _star_track(np.random.default_rng(seed), f"random:{seed}", f"generated from seed {seed}",
+                       points=(8, 15), base=(90.0, 170.0), spread=(0.35, 1.0),
+                       min_radius=lambda width: max(12.0, width))
+
+
+@lru_cache(maxsize=256)
+def generate_fast_track(seed: int) -> Track:
+    """A random fast circuit from ``seed``, like the builtin ``flow``: long sweeping bends where
+    a car runs at its top speed (the reference driver spends about half a lap above 32 m/s).
+    Star-shaped as :func:`generate_track`'s tracks, but 3 times larger and rounder: 6 to 10
+    control points, radii between roughly 140 and 450 m, 1.1-2.2 km round, width 10 to 14 m,
+    every bend 60 m of radius or more. ``"fast:SEED"`` names one."""
+    seed = int(seed)
+    return _star_track(np.random.default_rng([seed, 0xFA57]), f"fast:{seed}",  # its own stream
+                       f"fast circuit from seed {seed}", points=(6, 11), base=(250.0, 450.0), spread=(0.55, 1.0),
+                       min_radius=lambda width: FAST_MIN_RADIUS)
+
+
+#: every bend of a generated fast circuit (:func:`generate_fast_track`) has at least this radius, metres
+FAST_MIN_RADIUS = 60.0
+
+
+def _star_track(rng: np.random.Generator, name: str, description: str, points: tuple[int, int],
+                base: tuple[float, float], spread: tuple[float, float], min_radius) -> Track:
+    """A valid star-shaped track drawn from ``rng``: ``points`` (low, high) control points at jittered
+    angles round the origin, at radii of ``spread`` times a ``base`` radius; redrawn until its
+    bends keep ``min_radius(width)``, up to 200 times."""
     from ._track_kernels import curves_tighter_than  # numba: imported on first use
 
-    seed = int(seed)
-    rng = np.random.default_rng(seed)
-
-    def min_radius(width: float) -> float:
-        return max(12.0, width)
-
     def build(pts: np.ndarray, width: float) -> Track:
-        return Track.from_points(f"random:{seed}", width, pts, description=f"generated from seed {seed}",
-                                 source=f"random:{seed}", min_radius=min_radius(width))
+        return Track.from_points(name, width, pts, description=description, source=name,
+                                 min_radius=min_radius(width))
 
     last: Exception | None = None
     for _ in range(200):
-        k = int(rng.integers(8, 15))
-        base = rng.uniform(90.0, 170.0)
+        k = int(rng.integers(*points))
+        r0 = rng.uniform(*base)
         ang = 2 * np.pi * (np.arange(k) + rng.uniform(-0.3, 0.3, k)) / k
-        rad = base * rng.uniform(0.35, 1.0, k)
+        rad = r0 * rng.uniform(*spread, k)
         width = float(rng.uniform(10.0, 14.0))
         pts = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
         pts = np.round(pts, 2)
@@ -625,4 +651,4 @@ def generate_track(seed: int) -> Track:
             build(pts, width)
         except TrackError as e:
             last = e
-    raise RuntimeError(f"generate_track({seed}): no valid track after 200 draws ({last})")
+    raise RuntimeError(f"{name}: no valid track after 200 draws ({last})")
