@@ -1,9 +1,6 @@
 """Fast circuits (drivesim.tracks.generate_fast_track, ``"fast:SEED"``): long sweeping bends
 where a car runs at its top speed, which the star-shaped and switchback tracks never reach."""
 
-import subprocess
-import sys
-
 import gymnasium as gym
 import numpy as np
 
@@ -11,14 +8,11 @@ import drivesim
 from drivesim.polyline import smoothed_curvature
 from drivesim.tracks import FAST_MIN_RADIUS, GENERATORS, generate_fast_track, generate_track, load_track
 
-from test_sim_switchback import digest, track_names
+from test_sim_switchback import digest, digest_in_another_process
 
 
 def test_a_seed_gives_the_same_fast_circuit_in_another_process_and_seeds_differ():
-    code = ("import hashlib, numpy as np; from drivesim.tracks import load_track; "
-            "print(hashlib.sha256(np.ascontiguousarray(load_track('fast:77').centerline).tobytes()).hexdigest())")
-    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
-    assert other == digest(generate_fast_track(77))
+    assert digest_in_another_process("fast:77") == digest(generate_fast_track(77))
     assert len({digest(generate_fast_track(s)) for s in range(20)}) == 20
     assert digest(generate_fast_track(5)) != digest(generate_track(5))  # its own stream of draws
 
@@ -51,11 +45,3 @@ def test_the_reference_driver_laps_a_fast_circuit_mostly_above_32_m_s():
     assert info["collisions"] == 0 and info["lap_times"][0] < 70.0
     assert np.mean(np.array(speeds) > 32.0) > 0.4
 
-
-def test_random_track_env_draws_fast_circuits_by_weight():
-    env = gym.make("drivesim/RandomTrack-v0", track_generator={"random": 3, "fast": 1})
-    names = track_names(env, 200)
-    share = sum(n.startswith("fast:") for n in names) / len(names)
-    assert 0.15 < share < 0.35, share
-    assert {n.split(":")[0] for n in names} == {"random", "fast"}
-    env.close()

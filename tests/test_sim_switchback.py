@@ -1,4 +1,4 @@
-"""Switchback tracks (drivesim.switchback) and RandomTrack-v0's track_generator."""
+"""Switchback tracks (drivesim.switchback) and RandomTrack-v0's track_generator (fast circuits: test_sim_fast_tracks.py)."""
 
 import hashlib
 import subprocess
@@ -42,11 +42,15 @@ def hairpins(track) -> list[tuple[float, float]]:
     return out
 
 
+def digest_in_another_process(track_name: str) -> str:
+    """:func:`digest` of ``load_track(track_name)``, computed by a fresh Python process."""
+    code = ("import hashlib, numpy as np; from drivesim.tracks import load_track; "
+            f"print(hashlib.sha256(np.ascontiguousarray(load_track({track_name!r}).centerline).tobytes()).hexdigest())")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+
+
 def test_a_seed_gives_the_same_track_in_another_process_and_seeds_differ():
-    code = ("import hashlib, numpy as np; from drivesim.switchback import generate_switchback_track as g; "
-            "print(hashlib.sha256(np.ascontiguousarray(g(77).centerline).tobytes()).hexdigest())")
-    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
-    assert other == digest(generate_switchback_track(77))
+    assert digest_in_another_process("switchback:77") == digest(generate_switchback_track(77))
     assert len({digest(generate_switchback_track(s)) for s in range(20)}) == 20
 
 
@@ -104,17 +108,18 @@ def track_names(env, resets: int) -> list[str]:
     return names
 
 
-def test_random_track_env_draws_from_the_chosen_generators():
-    env = gym.make("drivesim/RandomTrack-v0", track_generator="switchback")
+@pytest.mark.parametrize("kind", ["switchback", "fast"])
+def test_random_track_env_draws_from_the_chosen_generators(kind):
+    env = gym.make("drivesim/RandomTrack-v0", track_generator=kind)
     names = track_names(env, 5)
-    assert all(n.startswith("switchback:") for n in names)
-    assert names[-1] == f"switchback:{env.unwrapped.track_seed}"
+    assert all(n.startswith(f"{kind}:") for n in names)
+    assert names[-1] == f"{kind}:{env.unwrapped.track_seed}"
     env.close()
-    env = gym.make("drivesim/RandomTrack-v0", track_generator={"random": 3, "switchback": 1})
+    env = gym.make("drivesim/RandomTrack-v0", track_generator={"random": 3, kind: 1})
     names = track_names(env, 200)
-    share = sum(n.startswith("switchback:") for n in names) / len(names)
+    share = sum(n.startswith(f"{kind}:") for n in names) / len(names)
     assert 0.15 < share < 0.35, share
-    assert {n.split(":")[0] for n in names} == {"random", "switchback"}
+    assert {n.split(":")[0] for n in names} == {"random", kind}
     env.close()
 
 
