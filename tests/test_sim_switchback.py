@@ -1,4 +1,5 @@
-"""Switchback tracks (drivesim.switchback) and RandomTrack-v0's track_generator (fast circuits: test_sim_fast_tracks.py)."""
+"""Switchback tracks (drivesim.switchback) and RandomTrack-v0's track_generator (the fast
+circuits' own checks: test_sim_fast_tracks.py)."""
 
 import hashlib
 import subprocess
