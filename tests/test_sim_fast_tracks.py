@@ -33,8 +33,9 @@ def test_every_fast_circuit_is_long_and_round():
 
 
 def test_the_reference_driver_laps_a_fast_circuit_mostly_above_32_m_s():
-    """What the generator is for: on the star-shaped tracks the reference driver is above 32 m/s
-    for no step of 30 randomised episodes (bench/RESULTS.md, fifteenth session); here for about half the lap."""
+    """What the generator is for: in the shipped recipe's world the reference driver is above 32 m/s
+    for none of 78,905 steps (bench/reference_passes.py, 40 episodes; bench/RESULTS.md, fifteenth
+    session); here for about half the lap."""
     env = gym.make("drivesim/Track-v0", track="fast:1000000")
     driver, speeds = drivesim.ReferenceDriver(env), []
     obs, info = env.reset(seed=0)
