@@ -295,7 +295,8 @@ class EnvConfig:
                          Custom(_check_track, "name, `.toml` path, `Track`, `\"random:SEED\"`, `\"switchback:SEED\"` or `\"fast:SEED\"` (0 <= SEED < 2**63)"),
                          "built-in track name, path to a `.toml` track file, a `drivesim.tracks.Track`, or a "
                          "generated one: `\"random:SEED\"` (star-shaped), `\"switchback:SEED\"` (hairpins in a "
-                         "row) or `\"fast:SEED\"` (long sweeping bends, `generate_fast_track`); not accepted by `RandomTrack-v0` (which draws one at every reset)")
+                         "row) or `\"fast:SEED\"` (long sweeping bends, `generate_fast_track`); not accepted by "
+                         "`RandomTrack-v0` (which draws one at every reset)")
     obstacles: Any = setting(None, Custom(_check_obstacles, "list of tables"),
                              "extra box obstacles, in the track-file format (`x, y` or `s, offset`; "
                              "`length, width, angle`); each must stand on the track and leave 2 m beside it")

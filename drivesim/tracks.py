@@ -219,9 +219,7 @@ class Track:
 
     def with_obstacles(self, obstacles: Iterable[Obstacle]) -> "Track":
         """A copy with extra obstacles added."""
-        t = Track(self.name, self.width, self.centerline, self.control_points,
-                  tuple(self.obstacles) + tuple(obstacles), self.start, self.description, self.source, self.traffic)
-        return t
+        return replace(self, obstacles=tuple(self.obstacles) + tuple(obstacles))
 
     # -- construction -----------------------------------------------------------------
     @classmethod
@@ -593,21 +591,21 @@ def generate_track(seed: int) -> Track:
                        min_radius=lambda width: max(12.0, width))
 
 
+#: every bend of a generated fast circuit (:func:`generate_fast_track`) has at least this radius, metres
+FAST_MIN_RADIUS = 60.0
+
+
 @lru_cache(maxsize=256)
 def generate_fast_track(seed: int) -> Track:
     """A random fast circuit from ``seed``, like the builtin ``flow``: long sweeping bends where
     a car runs at its top speed (the reference driver spends about half a lap above 32 m/s).
     Star-shaped as :func:`generate_track`'s tracks, but 3 times larger and rounder: 6 to 10
-    control points, radii between roughly 140 and 450 m, 1.1-2.2 km round, width 10 to 14 m,
+    control points, radii between roughly 140 and 450 m, about 1.1-2.4 km round, width 10 to 14 m,
     every bend 60 m of radius or more. ``"fast:SEED"`` names one."""
     seed = int(seed)
     return _star_track(np.random.default_rng([seed, 0xFA57]), f"fast:{seed}",  # its own stream
                        f"fast circuit from seed {seed}", points=(6, 11), base=(250.0, 450.0), spread=(0.55, 1.0),
                        min_radius=lambda width: FAST_MIN_RADIUS)
-
-
-#: every bend of a generated fast circuit (:func:`generate_fast_track`) has at least this radius, metres
-FAST_MIN_RADIUS = 60.0
 
 
 def _star_track(rng: np.random.Generator, name: str, description: str, points: tuple[int, int],

@@ -45,4 +45,3 @@ def test_the_reference_driver_laps_a_fast_circuit_mostly_above_32_m_s():
         assert not (terminated or truncated)
     assert info["collisions"] == 0 and info["lap_times"][0] < 70.0
     assert np.mean(np.array(speeds) > 32.0) > 0.4
-
