@@ -72,6 +72,13 @@ class ImitationConfig:
     whose one action is a high-gain feedback (drivesim's throttle: 0.6 per m/s of speed error)
     gives labels the student cannot match closely; their error would swamp a small, important
     one (steering round a box)."""
+    clip_aware: bool = False
+    """Box actions: fit the action the env executes. A label at a bound of the action space (full
+    throttle, full brake, full lock) is met by any mean at or beyond that bound, which the env clips
+    to it, so only a mean short of the bound is an error there. Plain squared error (False) pulls a
+    student's mean in from the bound wherever neighbouring labels are not saturated: a student
+    that rolls at 0.9 throttle where its teacher says 1.0 (bench/RESULTS.md, "Fitting the clipped
+    action")."""
 
     def validate(self) -> None:
         for name in ("steps", "rounds", "epochs", "batch_size"):
@@ -80,6 +87,8 @@ class ImitationConfig:
                 raise ConfigError(f"imitation {name}: must be a positive whole number, got {value!r}")
         if not 0.0 <= self.beta_decay <= 1.0:
             raise ConfigError(f"imitation beta_decay: must be in [0, 1], got {self.beta_decay!r}")
+        if not isinstance(self.clip_aware, bool):
+            raise ConfigError(f"imitation clip_aware: must be true or false, got {self.clip_aware!r}")
         if not self.lr > 0:
             raise ConfigError(f"imitation lr: must be > 0, got {self.lr!r}")
         w = self.action_weights
@@ -106,11 +115,16 @@ class RoundStats:
     seconds: float
 
 
-def _policy_loss(actor, obs_n: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+def _policy_loss(actor, obs_n: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None,
+                 bounds: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
     d = actor.dist(obs_n)
     if actor.discrete:
         return -d.log_prob(target).mean()
-    err = (d.mean - target) ** 2
+    err = d.mean - target
+    if bounds is not None:  # ImitationConfig.clip_aware: beyond a saturated label's bound is no error
+        low, high = bounds
+        err = torch.where(target >= high, err.clamp(max=0.0), torch.where(target <= low, err.clamp(min=0.0), err))
+    err = err ** 2
     return (err if weights is None else err * weights).sum(-1).mean()
 
 
@@ -134,6 +148,10 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
             raise ConfigError(f"imitation action_weights: {len(cfg.action_weights)} given, the action space has "
                               f"{int(np.prod(shape))} dimensions")
         weights = torch.tensor(cfg.action_weights, dtype=torch.float32).reshape(shape)
+    bounds = None
+    if cfg.clip_aware and not discrete:
+        space = envs.single_action_space
+        bounds = (torch.as_tensor(space.low, dtype=torch.float32), torch.as_tensor(space.high, dtype=torch.float32))
     obs_chunks: list[np.ndarray] = []
     label_chunks: list[np.ndarray] = []
     obs, info = envs.reset(seed=seed)
@@ -164,7 +182,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
         agent.obs_norm.update(new_obs)
         with torch.no_grad():
             new_loss = float(_policy_loss(agent.actor, torch.from_numpy(agent.obs_norm(new_obs)),
-                                          torch.from_numpy(new_labels), weights))
+                                          torch.from_numpy(new_labels), weights, bounds))
         obs_chunks.append(new_obs)
         label_chunks.append(new_labels)
         data_obs = torch.from_numpy(agent.obs_norm(np.concatenate(obs_chunks)))
@@ -176,12 +194,12 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
             perm = torch.randperm(size, generator=generator)
             for start in range(0, size, cfg.batch_size):
                 idx = perm[start:start + cfg.batch_size]
-                loss = _policy_loss(agent.actor, data_obs[idx], data_labels[idx], weights)
+                loss = _policy_loss(agent.actor, data_obs[idx], data_labels[idx], weights, bounds)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
         with torch.no_grad():
-            fit = float(_policy_loss(agent.actor, data_obs, data_labels, weights))
+            fit = float(_policy_loss(agent.actor, data_obs, data_labels, weights, bounds))
         stats = RoundStats(i, beta, per_round * n, episodes, terminated / episodes if episodes else 0.0, new_loss, fit,
                            time.perf_counter() - t0)
         out.append(stats)

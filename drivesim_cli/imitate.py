@@ -91,7 +91,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                              {**state.counters(), "imitation_steps": steps},
                              {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver",
                               **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {}),
-                              **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {})},
+                              **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
+                              **({"imitation_clip_aware": True} if args.imitate_clip_aware else {})},
                              with_critic=False)  # DAgger fits the actor only
         return state
 
@@ -121,7 +122,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
 
         with log:
             rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds,
-                                                                  action_weights=args.imitate_weights),
+                                                                  action_weights=args.imitate_weights,
+                                                                  clip_aware=args.imitate_clip_aware),
                              seed=args.seed, report=report)
     finally:
         envs.close()

@@ -87,6 +87,10 @@ def add_train_parser(sub) -> None:
     p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
     p.add_argument("--imitate-weights", type=action_weights, default=None, metavar="STEER,THROTTLE",
                    help="weights of the steering and throttle errors in --imitate's fit (default 1,1)")
+    p.add_argument("--imitate-clip-aware", action="store_true",
+                   help="--imitate fits the action the env executes: a label at a bound (full throttle, full brake, "
+                        "full lock) is met by any action at or beyond it, as the env clips it (default: plain squared "
+                        "error, which pulls a student's mean in from the bound)")
     p.add_argument("--imitate-teacher", default=None, metavar="CKPT[,CKPT...]",
                    help="--imitate's labels are the mean deterministic action of these checkpoints (on the run's own "
                         "observations, which must be theirs) instead of the reference driver's: several students "
@@ -138,9 +142,9 @@ def run_train(args) -> int:
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
     if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
-            or args.imitate_margins or args.imitate_box_side) and not args.imitate:
-        raise CLIError("--imitate-weights, --imitate-teacher, --imitate-margins, --imitate-box-side and "
-                       "--imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
+            or args.imitate_margins or args.imitate_box_side or args.imitate_clip_aware) and not args.imitate:
+        raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
+                       "--imitate-box-side and --imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
     for shaping in ("margins", "box_side"):
         if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
             flag = "--imitate-" + shaping.replace("_", "-")

@@ -117,6 +117,61 @@ def test_action_weights_choose_which_actions_the_fit_follows():
         fit((1.0, 1.0, 1.0))
 
 
+def test_the_clip_aware_loss_counts_only_a_shortfall_at_a_saturated_label():
+    from agents.imitation import _policy_loss
+
+    class Actor:  # a fixed mean, to read the loss off
+        discrete = False
+
+        def __init__(self, mean):
+            self.mean = torch.tensor(mean)
+
+        def dist(self, obs):
+            return agents.policies.ActionDist(mean=self.mean, std=torch.ones_like(self.mean))
+
+    bounds = (torch.tensor([-1.0, -1.0]), torch.tensor([1.0, 1.0]))
+    label = torch.tensor([[1.0, -1.0]])  # full lock one way, full brake
+    def loss(mean, target=label):
+        return float(_policy_loss(Actor(mean), None, target, None, bounds))
+
+    assert loss([[1.4, -2.0]]) == 0.0  # beyond both bounds: the env executes the labels
+    assert loss([[0.9, -0.5]]) == pytest.approx(0.1 ** 2 + 0.5 ** 2)  # short of them: squared error
+    # a label inside the bounds is plain squared error, even for a mean beyond a bound (it pulls it back)
+    assert loss([[1.5, 0.0]], torch.tensor([[0.5, 0.2]])) == pytest.approx(1.0 + 0.04)
+    assert float(_policy_loss(Actor([[1.4, -2.0]]), None, label)) == pytest.approx(0.16 + 1.0)  # off: plain
+
+
+def test_clip_aware_fit_executes_the_saturated_labels_that_plain_squared_error_rounds_off():
+    """MountainCarContinuous's bang-bang expert gives only labels of -1 and +1. Squared error on
+    the mean fits a slope through the switch, where the executed push is weaker than the label;
+    the clip-aware fit may overshoot the bound, and its executed action is the label more often."""
+
+    def executed_error(clip_aware):
+        torch.manual_seed(0)
+        cfg = make_config("ppo", {"num_envs": 2})
+        envs = make_vector_env("MountainCarContinuous-v0", None, 2)
+        agent = make_agent("ppo", cfg, envs.single_observation_space, envs.single_action_space)
+        imitate(agent, envs, _mountaincar_expert, ImitationConfig(steps=4000, rounds=2, epochs=4, batch_size=256,
+                                                                  clip_aware=clip_aware), seed=0)
+        obs, _ = envs.reset(seed=5)
+        errors = []
+        for _ in range(300):
+            label = _mountaincar_expert(obs, None)
+            errors.append(np.abs(agent.deterministic(obs) - label))  # deterministic() is what the env executes
+            obs, *_ = envs.step(label)
+        envs.close()
+        return np.concatenate(errors).ravel()
+
+    plain, clip_aware = executed_error(False), executed_error(True)
+    assert clip_aware.mean() < 0.5 * plain.mean(), (plain.mean(), clip_aware.mean())
+    assert np.mean(clip_aware < 1e-6) > np.mean(plain < 1e-6) + 0.2
+
+
+def test_a_clip_aware_setting_that_is_not_a_bool_is_named():
+    with pytest.raises(ConfigError, match="clip_aware"):
+        ImitationConfig(clip_aware="yes").validate()
+
+
 def test_critic_warmup_trains_the_critic_only_then_the_actor():
     torch.manual_seed(0)
     cfg = make_config("hybrid", {"num_envs": 2, "n_steps": 64, "batch_size": 64, "critic_warmup": 2, "lr_schedule": "constant"})
@@ -232,11 +287,13 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
         assert code == 0, err
 
     train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
-    # labels with a wider gap to passed cars, passing boxes on the car's side
-    train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep")
+    # labels with a wider gap to passed cars, passing boxes on the car's side, fitted clip-aware
+    train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep", "--imitate-clip-aware")
     collector = agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]
     assert collector["imitation_margins"] == [1.5, 2.4] and collector["imitation_box_side"] == "keep"
+    assert collector["imitation_clip_aware"] is True
     train(tmp_path / "short", 2000, 2)
+    assert "imitation_clip_aware" not in agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"]
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
     assert not list((tmp_path / "short").glob("imitation-round*.pt"))  # off by default
@@ -259,6 +316,7 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     (["--env", "drivesim/RandomTrack-v0", "--imitate-weights", "10,1"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-teacher", "pretrained-robust"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-keep-rounds"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-clip-aware"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-margins", "1.5,2.4"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5"], "BOX,CAR"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5,-1"], "BOX,CAR"),
