@@ -297,7 +297,7 @@ class Randomization:
             cruise = round(float(rng.uniform(*speed)), 3)
             car["behaviour"] = names[int(rng.choice(len(names), p=weights))]
             if car["behaviour"] == "stopped":  # broken down, its preset's speed 0: on the shoulder or in the road
-                car["offset"] = round(self._stopped_offset(rng, track, car["offset"]), 3)
+                car["offset"] = _millimetres_within(self._stopped_offset(rng, track, car["offset"]), max_offset(track))
             else:
                 car["desired_speed"] = cruise
             cars.append(car)
@@ -313,6 +313,16 @@ class Randomization:
         lo = max(0.0, PASSING_LANE + CAR_WIDTH / 2 - track.half_width)
         hi = max_offset(track)  # as far out as the traffic model lets a car stand
         return shoulder if lo > hi else math.copysign(float(rng.uniform(lo, hi)), drawn)
+
+
+def _millimetres_within(value: float, limit: float) -> float:
+    """``value`` rounded to the millimetre, as the drawn tables are written, but never past ``limit``
+    either side: a draw just inside the traffic model's limit must not round to just outside it
+    (2.3517 m to 2.352 m on a 7.10 m road), where the table would be refused mid-run."""
+    rounded = round(value, 3)
+    if abs(rounded) <= limit:
+        return rounded
+    return math.copysign(math.floor(limit * 1000) / 1000, value)
 
 
 @dataclass

@@ -438,3 +438,22 @@ def test_width_scale_keeps_a_track_files_own_traffic(tmp_path):
         track, fleet = env.unwrapped.track, env.unwrapped.fleet
         assert track.width == pytest.approx(width)
         assert fleet is not None and [car.s for car in fleet.cars] == [100.0], share
+
+
+def test_a_stopped_car_drawn_at_the_edge_of_its_room_is_never_rounded_outside_the_track():
+    """In the road, a stopped car stands up to the traffic model's limit from the centreline; the
+    drawn table is written to the millimetre, and a draw within 0.5 mm of the limit once rounded
+    past it, which refused the table mid-run (a training run's crash on a 7.10 m road)."""
+    from drivesim.tracks import load_track
+    from drivesim.traffic import max_offset, parse_traffic
+
+    # 7.1014 m: room for the car in the road is 2.3493-2.3507 m, so a sixth of the draws round up
+    track = load_track("oval").with_width(7.1014)
+    rand = Randomization.parse({"traffic": 3, "traffic_behaviour": "stopped", "stopped_in_lane": 1.0})
+    offsets = []
+    for seed in range(60):
+        cars = rand._draw_traffic(np.random.default_rng(seed), track, [])
+        parse_traffic(cars, track, "randomize.traffic")  # refuses an offset outside the track
+        offsets += [abs(c["offset"]) for c in cars]
+    assert max(offsets) <= max_offset(track) and max(offsets) == pytest.approx(max_offset(track), abs=1e-3)
+    assert all(o == round(o, 3) for o in offsets)  # still whole millimetres
