@@ -77,8 +77,8 @@ class ImitationConfig:
     throttle, full brake, full lock) is met by any mean at or beyond that bound, which the env clips
     to it, so only a mean short of the bound is an error there. Plain squared error (False) pulls a
     student's mean in from the bound wherever neighbouring labels are not saturated: a student
-    that rolls at 0.9 throttle where its teacher says 1.0 (bench/RESULTS.md, "Fitting the clipped
-    action")."""
+    that rolls at 0.9 throttle where its teacher says 1.0 (bench/RESULTS.md,
+    "Weighting the teachers, and fitting the clipped action")."""
 
     def validate(self) -> None:
         for name in ("steps", "rounds", "epochs", "batch_size"):

@@ -9,8 +9,8 @@ deterministic action of those checkpoints (the labels of a distillation).
 The reference driver goes full throttle on about half of a plain lap. A student fitted by squared
 error to labels at +1 is pulled in from the bound wherever neighbouring labels are lower, so it
 rolls at 0.9 where its labels say 1.0, and a mean of such students never reaches the bound
-(``--imitate-clip-aware`` fits the executed action instead; bench/RESULTS.md, "Fitting the clipped
-action").
+(``--imitate-clip-aware`` fits the executed action instead; bench/RESULTS.md, "Weighting the
+teachers, and fitting the clipped action").
 """
 
 from __future__ import annotations
