@@ -28,9 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import agents  # noqa: E402
 import drivesim  # noqa: E402
 from drivesim.driver import EXPERT_KEY, ExpertLabels  # noqa: E402
+from drivesim.evaluation import heldout_tracks  # noqa: E402
 from drivesim_cli.checkpoints import resolve_checkpoint, split_checkpoints  # noqa: E402
-
-VALIDATION_SEEDS = 1_000_000  # the validation generator seeds of bench/robust_driver.py
 
 
 def shares(actions: np.ndarray) -> dict[str, float]:
@@ -51,9 +50,8 @@ def measure(checkpoint: str, teachers: str | None, tracks: int) -> dict[str, dic
     rows: dict[str, list] = {"reference labels": [], "student actions": []}
     if ensemble is not None:
         rows["teacher-mean labels"] = []
-    for i in tqdm(range(tracks), desc="tracks", leave=False):
-        env = ExpertLabels(gym.make("drivesim/Track-v0", track=f"random:{VALIDATION_SEEDS + i}", max_steps=2000,
-                                    **settings))
+    for track in tqdm(heldout_tracks(tracks), desc="tracks", leave=False):  # the validation set's first tracks
+        env = ExpertLabels(gym.make("drivesim/Track-v0", track=track, max_steps=2000, **settings))
         obs, info = env.reset(seed=0)
         while True:
             action = policy(obs)
