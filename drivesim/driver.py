@@ -80,6 +80,9 @@ class ReferenceDriver:
         for name, value in (("obstacle_margin", obstacle_margin), ("pass_gap", pass_gap)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a number of metres >= 0")
+        for name, value in (("lat_accel", lat_accel), ("brake_accel", brake_accel)):
+            if not (isinstance(value, (int, float)) and 0 < value <= 1):
+                raise ValueError(f"ReferenceDriver: {name}={value!r} must be a share of the grip budget in (0, 1]")
         if box_side not in BOX_SIDES:
             raise ValueError(f"ReferenceDriver: box_side={box_side!r} must be one of {', '.join(map(repr, BOX_SIDES))}")
         self.box_side = box_side

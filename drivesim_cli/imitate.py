@@ -31,6 +31,14 @@ def action_weights(text: str) -> tuple[float, ...]:
     return values
 
 
+def pace(text: str) -> tuple[float, float]:
+    """argparse type: CORNER,BRAKE, two shares of the grip budget, each in (0, 1]."""
+    values = _numbers(text, "CORNER,BRAKE as shares of the grip budget")
+    if len(values) != 2 or not all(math.isfinite(v) and 0 < v <= 1 for v in values):
+        raise argparse.ArgumentTypeError(f"expected two shares of the grip budget in (0, 1] (CORNER,BRAKE), got {text!r}")
+    return values
+
+
 def margins(text: str) -> tuple[float, float]:
     """argparse type: BOX,CAR, two gaps in metres, each >= 0."""
     values = _numbers(text, "BOX,CAR in metres")
@@ -61,9 +69,11 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
 
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
-    # the reference driver's margins and box sides in its labels (--imitate-margins, --imitate-box-side;
-    # by default as it drives)
+    # the reference driver's margins, box sides and pace in its labels (--imitate-margins, --imitate-box-side,
+    # --imitate-pace; by default as it drives)
     expert_kwargs = {} if args.imitate_margins is None else dict(zip(("obstacle_margin", "pass_gap"), args.imitate_margins))
+    if args.imitate_pace:
+        expert_kwargs.update(zip(("lat_accel", "brake_accel"), args.imitate_pace))
     if args.imitate_box_side:
         expert_kwargs["box_side"] = args.imitate_box_side
     if args.imitate_teacher:  # students' mean action: needs no view of the env's state, any vectorization
@@ -92,6 +102,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                              {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver",
                               **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {}),
                               **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
+                              **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
                               **({"imitation_clip_aware": True} if args.imitate_clip_aware else {})},
                              with_critic=False)  # DAgger fits the actor only
         return state

@@ -11,7 +11,7 @@ from drivesim.driver import BOX_SIDES, SIDE_CHOICE_DISTANCE  # imported with dri
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
-from drivesim_cli.imitate import IMITABLE, action_weights, imitation_state, margins
+from drivesim_cli.imitate import IMITABLE, action_weights, imitation_state, margins, pace
 from drivesim_cli.checks import seed as seed_type
 from drivesim_cli.ray_support import add_ray_arguments, check_workers, session
 
@@ -98,6 +98,10 @@ def add_train_parser(sub) -> None:
     p.add_argument("--imitate-margins", type=margins, default=None, metavar="BOX,CAR",
                    help="the reference driver's labels keep these gaps, metres, from a box it steers round and a car "
                         "it passes (default 1.5,1.6, as it drives): wider, for a student that cuts them closer")
+    p.add_argument("--imitate-pace", type=pace, default=None, metavar="CORNER,BRAKE",
+                   help="the reference driver's labels use these shares of the grip budget in corners and when braking "
+                        "for one (default 0.75,0.55, as it drives and as lap times are judged): higher, for a student "
+                        "that laps slower than its labels; bench/RESULTS.md, \"A faster pace in the labels\", measures it")
     p.add_argument("--imitate-box-side", choices=BOX_SIDES, default=None,
                    help="where a box has room on both sides, the reference driver's labels pass it on the side with "
                         f"more room (room, as it drives) or on the side of its centre the car is on "
@@ -142,10 +146,11 @@ def run_train(args) -> int:
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
     if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
-            or args.imitate_margins or args.imitate_box_side or args.imitate_clip_aware) and not args.imitate:
+            or args.imitate_margins or args.imitate_box_side or args.imitate_pace or args.imitate_clip_aware) \
+            and not args.imitate:
         raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
-                       "--imitate-box-side and --imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
-    for shaping in ("margins", "box_side"):
+                       "--imitate-box-side, --imitate-pace and --imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
+    for shaping in ("margins", "box_side", "pace"):
         if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
             flag = "--imitate-" + shaping.replace("_", "-")
             raise CLIError(f"{flag} shapes the reference driver's labels; --imitate-teacher's labels are "

@@ -288,12 +288,14 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
 
     train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
     # labels with a wider gap to passed cars, passing boxes on the car's side, fitted clip-aware
-    train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep", "--imitate-clip-aware")
+    train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep", "--imitate-clip-aware",
+          "--imitate-pace", "0.8,0.6")
     collector = agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]
     assert collector["imitation_margins"] == [1.5, 2.4] and collector["imitation_box_side"] == "keep"
+    assert collector["imitation_pace"] == [0.8, 0.6]
     assert collector["imitation_clip_aware"] is True
     train(tmp_path / "short", 2000, 2)
-    assert "imitation_clip_aware" not in agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"]
+    assert not {"imitation_clip_aware", "imitation_pace"} & set(agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"])
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
     assert not list((tmp_path / "short").glob("imitation-round*.pt"))  # off by default
@@ -323,6 +325,11 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5,2",
       "--imitate-teacher", "pretrained-robust"], "give one of them"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-box-side", "keep"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-pace", "0.8,0.6"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pace", "0.8"], "CORNER,BRAKE"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pace", "0.8,1.2"], "(0, 1]"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pace", "0.8,0.6",
+      "--imitate-teacher", "pretrained-robust"], "--imitate-pace shapes"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-box-side", "keep",
       "--imitate-teacher", "pretrained-robust"], "--imitate-box-side shapes"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-box-side", "nearest"], "invalid choice"),

@@ -46,6 +46,28 @@ def test_reference_driver_laps_random_tracks_and_wet_ones():
     assert wet["lap_times"][0] > dry["lap_times"][0]
 
 
+def test_reference_driver_with_a_larger_share_of_grip_laps_faster_and_still_cleanly():
+    """``lat_accel`` and ``brake_accel`` (``drivesim train --imitate-pace``): labels faster than the driver
+    that lap times are judged against, for a student that laps slower than its labels."""
+    def lap_time(track, **pace):
+        env = gym.make("drivesim/Track-v0", track=track, max_steps=6000)
+        driver = drivesim.ReferenceDriver(env, **pace)
+        obs, info = env.reset(seed=0)
+        while not (info.get("laps", 0) >= 1):
+            obs, _, term, trunc, info = env.step(driver(obs))
+            assert not (term or trunc), info
+        assert info["collisions"] == 0
+        return info["lap_times"][0]
+
+    for track in ("hairpins", "random:1000001"):
+        usual, fast = lap_time(track), lap_time(track, lat_accel=0.8, brake_accel=0.6)
+        assert fast < 0.99 * usual, (track, usual, fast)
+    env = gym.make("drivesim/Track-v0", track="oval")
+    for bad in ({"lat_accel": 0.0}, {"brake_accel": 1.5}, {"lat_accel": "0.8"}):
+        with pytest.raises(ValueError, match=f"{next(iter(bad))}.*share of the grip budget"):
+            drivesim.ReferenceDriver(env, **bad)
+
+
 def test_reference_driver_steers_around_an_obstacle_on_the_centreline():
     env, info, _ = lap(track="oval", start_noise=0.0, obstacles=[{"s": 60.0, "offset": 0.5, "length": 3.0, "width": 3.0}])
     assert info["laps"] == 1 and info["collisions"] == 0
