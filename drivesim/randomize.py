@@ -25,6 +25,7 @@ names a preset that the table extends; keys it does not give are not randomised.
 | `stopped_in_lane`   | probability   | a ``stopped`` car stands in the road, beside a free 5 m lane, not on the shoulder |
 | `obstacle_centred`  | probability   | a box stands astride the centreline where the road leaves the free 5 m lane beside it |
 | `obstacle_cluster`  | probability   | the episode's boxes stand in one stretch, 25-37.5 m apart (road works, a spilled load), not spread round the lap |
+| `obstacle_slalom`   | probability   | the episode has a slalom instead: 4-8 boxes in one stretch as above, on alternate sides of the road |
 
 The presets, and the real conditions they stand for:
 
@@ -41,7 +42,7 @@ The presets, and the real conditions they stand for:
 | `traffic_speed`   | 10 - 15 m/s   | 8 - 20 m/s     | the cars' desired speeds: 36-54 km/h, a town road; full 29-72 km/h |
 | `traffic_behaviour` | calm        | calm 6 : aggressive 3 : stopped 1 | aggressive drivers follow close and pass; now and then a car broken down on the shoulder |
 
-``track_scale`` (:mod:`drivesim.resize`), ``stopped_in_lane``, ``obstacle_centred`` and ``obstacle_cluster`` are in neither preset (so
+``track_scale`` (:mod:`drivesim.resize`), ``stopped_in_lane``, ``obstacle_centred``, ``obstacle_cluster`` and ``obstacle_slalom`` are in neither preset (so
 their draws are unchanged); a training table adds them
 (``{"base": "full", "track_scale": [1, 2]}``): generated tracks are 0.5-1 km round with bends
 of 12 m radius and more, where nothing is learnt above about 25 m/s; enlarged, they hold the
@@ -94,6 +95,8 @@ START_CLEAR_BEHIND = 15.0
 START_CLEAR_AHEAD = 40.0
 #: randomised obstacles (and traffic cars) keep at least this far apart along the track, metres
 MIN_SPACING = 25.0
+#: ``obstacle_slalom``: how many boxes a slalom has (inclusive), the gates of a driving test's slalom
+SLALOM_BOXES = (4, 8)
 
 PRESETS: dict[str, dict[str, Any]] = {
     "none": {},
@@ -125,6 +128,7 @@ _BOUNDS: dict[str, tuple[bool, float, bool, float]] = {
     "stopped_in_lane": (False, 0.0, False, 1.0),
     "obstacle_centred": (False, 0.0, False, 1.0),
     "obstacle_cluster": (False, 0.0, False, 1.0),
+    "obstacle_slalom": (False, 0.0, False, 1.0),
 }
 #: the env settings a randomisation replaces (they may not be set as keywords as well)
 OVERRIDES = {"friction": "friction", "sensor_noise": "sensor_noise", "sensor_dropout": "sensor_dropout",
@@ -198,6 +202,7 @@ class Randomization:
     stopped_in_lane: tuple[float, float] | None = None
     obstacle_centred: tuple[float, float] | None = None
     obstacle_cluster: tuple[float, float] | None = None
+    obstacle_slalom: tuple[float, float] | None = None
 
     @classmethod
     def parse(cls, value: Any) -> "Randomization":
@@ -237,7 +242,8 @@ class Randomization:
     def active(self) -> bool:
         """Whether anything is drawn at all (``"none"`` draws nothing; keys that only shape other draws don't count)."""
         return any(getattr(self, f.name) is not None for f in fields(self)
-                   if f.name not in ("name", "obstacle_size", "stopped_in_lane", "obstacle_centred", "obstacle_cluster"))
+                   if f.name not in ("name", "obstacle_size", "stopped_in_lane", "obstacle_centred", "obstacle_cluster",
+                                     "obstacle_slalom"))
 
     def overridden_settings(self) -> set[str]:
         """The env keywords whose value this randomisation replaces at every reset."""
@@ -279,7 +285,11 @@ class Randomization:
             count = int(rng.integers(self.obstacles[0], self.obstacles[1] + 1))
             # drawn only when the key is given, so that every other table's draws are unchanged
             cluster = self.obstacle_cluster is not None and bool(rng.random() < rng.uniform(*self.obstacle_cluster))
-            out.obstacles = _place_obstacles(rng, out.track, count, self.obstacle_size, self.obstacle_centred, cluster)
+            slalom = self.obstacle_slalom is not None and bool(rng.random() < rng.uniform(*self.obstacle_slalom))
+            if slalom:  # its own count: a slalom of one or two boxes is none
+                count = int(rng.integers(SLALOM_BOXES[0], SLALOM_BOXES[1] + 1))
+            out.obstacles = _place_obstacles(rng, out.track, count, self.obstacle_size, self.obstacle_centred,
+                                             cluster or slalom, alternate=slalom)
         if traffic:
             out.traffic = [] if hazard == "obstacles" else self._draw_traffic(rng, out.track, [])
         return out
@@ -418,23 +428,26 @@ def _clear_of(track: Track, ahead: list[float], taken: list[float]) -> list[floa
 
 
 def _place_obstacles(rng: np.random.Generator, track: Track, count: int, size: tuple[float, float],
-                     centred: tuple[float, float] | None = None, cluster: bool = False) -> list[dict]:
+                     centred: tuple[float, float] | None = None, cluster: bool = False,
+                     alternate: bool = False) -> list[dict]:
     """``count`` boxes, each on one side of the road with :data:`PASSING_LANE` free beside it
     (a box is at most ``width - PASSING_LANE`` across), clear of the track's own obstacles.
     ``centred`` (``obstacle_centred``; only then drawing): the chance that a box stands astride the
     centreline instead, lane kept, where a driver must choose a side (uniformly, 4.5 % of boxes do).
-    ``cluster``: in one stretch (:func:`_clustered`), not spread round the lap."""
+    ``cluster``: in one stretch (:func:`_clustered`), not spread round the lap. ``alternate``
+    (``obstacle_slalom``): each box on the other side of the road from the last, none astride."""
     hw = track.half_width
     own = [track.project(ob.x, ob.y)[1] for ob in track.obstacles]
     out = []
+    side = 1.0 if alternate and rng.random() < 0.5 else -1.0  # a slalom's first side; its boxes alternate
     for s in (_clustered if cluster else _spread)(rng, track, count, own):
         length = float(rng.uniform(*size))
         width = min(float(rng.uniform(*size)), max(0.0, track.width - PASSING_LANE))
-        side = 1.0 if rng.random() < 0.5 else -1.0
+        side = -side if alternate else (1.0 if rng.random() < 0.5 else -1.0)
         lo = max(0.0, PASSING_LANE + width / 2 - hw)
         hi = hw - width / 2
         off = float(rng.uniform(lo, hi)) if hi > lo else lo
-        if centred is not None and rng.random() < rng.uniform(*centred) and lo <= width / 2 <= hi:
+        if centred is not None and not alternate and rng.random() < rng.uniform(*centred) and lo <= width / 2 <= hi:
             off = float(rng.uniform(lo, width / 2))  # the box covers the centreline (touches it at lo = width / 2)
         if width <= 0.05 or lo > hi:
             continue  # too narrow a road for a box and a lane beside it

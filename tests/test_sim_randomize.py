@@ -301,6 +301,39 @@ def test_obstacle_cluster_puts_an_episodes_boxes_in_one_stretch_that_the_referen
         gym.make("drivesim/Track-v0", randomize={"obstacles": 1, "obstacle_cluster": 2})
 
 
+def test_obstacle_slalom_puts_four_to_eight_boxes_on_alternate_sides_that_the_reference_driver_laps():
+    """Boxes on random sides rarely make the car weave; the builtin ``slalom`` does, and every
+    distilled driver slowed there where the reference driver holds full throttle (bench/RESULTS.md,
+    seventeenth session)."""
+    from drivesim.randomize import MIN_SPACING, SLALOM_BOXES
+
+    env = gym.make("drivesim/RandomTrack-v0", randomize={"obstacles": [0, 2], "obstacle_slalom": 1.0})
+    laps = 0
+    for seed in range(8):
+        obs, info = env.reset(seed=seed)
+        boxes = info["randomization"]["obstacles"]  # in the order they stand after the start
+        assert SLALOM_BOXES[0] <= len(boxes) <= SLALOM_BOXES[1], boxes  # its own count, not the table's 0-2
+        sides = np.sign([box["offset"] for box in boxes])
+        assert np.all(sides != 0) and np.all(sides[1:] == -sides[:-1]), boxes
+        length = env.unwrapped.track.length
+        steps = np.diff([box["s"] for box in boxes]) % length
+        assert np.all(steps >= MIN_SPACING - 1e-6) and np.all(steps <= 1.5 * MIN_SPACING + 1e-6), steps
+        if seed < 3:
+            driver, done = drivesim.ReferenceDriver(env), False
+            while not done:
+                obs, _, terminated, truncated, info = env.step(driver(obs))
+                done = terminated or truncated or info["laps"] >= 1
+            laps += info["laps"] == 1 and info["collisions"] == 0
+    assert laps == 3
+    # off by default (the presets' draws are unchanged), and without it a table's boxes are as they were
+    assert Randomization.parse("full").obstacle_slalom is None
+    assert not Randomization.parse({"obstacle_slalom": 1.0}).active
+    never = gym.make("drivesim/RandomTrack-v0", randomize={"obstacles": [0, 2], "obstacle_slalom": 0.0})
+    assert max(len(never.reset(seed=seed)[1]["randomization"]["obstacles"]) for seed in range(8)) <= 2
+    with pytest.raises(ValueError, match=r"randomize.obstacle_slalom.*must lie in \[0, 1\]"):
+        gym.make("drivesim/Track-v0", randomize={"obstacles": 1, "obstacle_slalom": 1.5})
+
+
 def test_a_stopped_car_in_the_road_is_passed_by_the_reference_driver():
     env = gym.make("drivesim/Track-v0", track="oval", max_steps=1500,
                    randomize={"traffic": 2, "traffic_behaviour": "stopped", "stopped_in_lane": 1.0})
