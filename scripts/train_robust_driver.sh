@@ -1,15 +1,19 @@
 #!/usr/bin/env bash
 # The recipe of the shipped `pretrained-robust` driver (drivesim_cli/pretrained/README.md), as one command:
 #
-#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; about an hour on 2 cores
+#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; about two hours on 2 cores
 #
-# 1. five DAgger students of the reference driver (seeds 0-4), JOBS at a time (default 2: one a core);
-# 2. one student of their mean action (--imitate-teacher, seed 1): OUT/driver/imitation.pt is the driver.
+# 1. ten DAgger students of the reference driver, JOBS at a time (default 2: one a core): five (teacher-seed0-4)
+#    in TEACHER_WORLD with its usual labels, and five (teacher2-seed0-4) in TEACHER2_WORLD (default: WORLD) with
+#    labels 2 % faster than the reference that lap times are judged against (TEACHER2_ARGS);
+# 2. one student of the ten's mean action (--imitate-teacher, seed 1) in WORLD: OUT/driver/imitation.pt is the driver.
+# TEACHER2_WORLD=none keeps to the first five (the recipe of the robust drivers shipped before 2026-12-24's last).
 # Each run's log is OUT/<run>.log. IMITATE_STEPS and IMITATE_ROUNDS (default 1000000 and 10) shrink it
 # for a try; the shipped driver is the default's. TRAIN_ARGS are added to every run (e.g.
 # "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run); TEACHER_ARGS only
-# to the five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep"); DISTILL_ARGS only
-# to the distillation's (default "--set hidden_sizes=[384,384]", the driver's own network; "" keeps 256x256).
+# to the first five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep"), TEACHER2_ARGS
+# (default "--imitate-pace 0.8,0.6") only to the second five's; DISTILL_ARGS only to the distillation's (default
+# "--set hidden_sizes=[384,384]", the driver's own network; "" keeps 256x256).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -19,9 +23,14 @@ export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
 # the driver's own network is larger than its teachers' (384x384, under 1 MB): it fits their mean more closely
-export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-} DISTILL_ARGS=${DISTILL_ARGS---set hidden_sizes=[384,384]}
-# WORLD (the --env-kwargs of every run) may be given to try another world
-export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "object_range": 90.0, "observe_width": true, "track_generator": {"random": 3, "switchback": 1}}'}
+export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-} TEACHER2_ARGS=${TEACHER2_ARGS---imitate-pace 0.8,0.6}
+export DISTILL_ARGS=${DISTILL_ARGS---set hidden_sizes=[384,384]}
+# WORLD (the --env-kwargs of the distillation, and of the second five teachers) may be given to try another world:
+# TEACHER_WORLD's with roads up to 1.4x as wide, boxes clustered in one stretch half the time, and fast circuits
+export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}, "obstacle_cluster": 0.5, "width_scale": [0.6, 1.4]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 6, "switchback": 2, "fast": 1}, "object_range": 90.0, "observe_width": true}'}
+# the first five teachers' world: the generated tracks at their own widths, a car broken down in its lane now and then
+export TEACHER_WORLD=${TEACHER_WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "object_range": 90.0, "observe_width": true, "track_generator": {"random": 3, "switchback": 1}}'}
+export TEACHER2_WORLD=${TEACHER2_WORLD:-$WORLD}
 
 if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
     echo "train_robust_driver: $OUT is not empty; give a new directory" >&2
@@ -29,14 +38,14 @@ if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
 fi
 mkdir -p "$OUT"
 
-# one DAgger run: imitate SEED NAME [--imitate-teacher CKPTS]
+# one DAgger run: imitate SEED NAME WORLD [--imitate-teacher CKPTS]
 imitate() {
-    local seed=$1 name=$2
-    shift 2
+    local seed=$1 name=$2 world=$3
+    shift 3
     local start=$SECONDS
     echo "train_robust_driver: $name (seed $seed) started; its log: $OUT/$name.log" >&2
     if ! "$DRIVESIM" train --env drivesim/RandomTrack-v0 --algo hybrid --seed "$seed" --steps 1024 \
-        --config drivesim_cli/pretrained/robust-config.toml --env-kwargs "$WORLD" \
+        --config drivesim_cli/pretrained/robust-config.toml --env-kwargs "$world" \
         --imitate "$IMITATE_STEPS" --imitate-rounds "$IMITATE_ROUNDS" $TRAIN_ARGS "$@" \
         --no-progress --no-tensorboard --out "$OUT/$name" > "$OUT/$name.log" 2>&1; then
         echo "train_robust_driver: $name failed; the end of $OUT/$name.log:" >&2
@@ -47,12 +56,27 @@ imitate() {
 }
 export -f imitate
 
+# one line a teacher: SET SEED, SET 1 in TEACHER_WORLD with TEACHER_ARGS, SET 2 in TEACHER2_WORLD with TEACHER2_ARGS
+teacher() {
+    if [[ $1 == 1 ]]; then
+        imitate "$2" "teacher-seed$2" "$TEACHER_WORLD" $TEACHER_ARGS
+    else
+        imitate "$2" "teacher2-seed$2" "$TEACHER2_WORLD" $TEACHER2_ARGS
+    fi
+}
+export -f teacher
+
 start=$SECONDS
-if ! printf '%s\n' 0 1 2 3 4 | xargs -P "$JOBS" -I{} bash -c 'imitate {} teacher-seed{} $TEACHER_ARGS'; then
-    echo "train_robust_driver: a teacher failed (above); the distillation needs all five" >&2
+sets=1
+[[ "$TEACHER2_WORLD" != none ]] && sets="1 2"
+jobs=$(for set in $sets; do printf "$set %s\n" 0 1 2 3 4; done)
+if ! printf '%s\n' "$jobs" | xargs -P "$JOBS" -L 1 bash -c 'teacher "$@"' _; then
+    echo "train_robust_driver: a teacher failed (above); the distillation needs all of them" >&2
     exit 1
 fi
+# the teachers in a fixed order (the mean's floats depend on it): the first five, then the second five
 teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," 0 1 2 3 4)
-imitate 1 driver --imitate-teacher "${teachers%,}" $DISTILL_ARGS
+[[ "$TEACHER2_WORLD" != none ]] && teachers+=$(printf "$OUT/teacher2-seed%s/imitation.pt," 0 1 2 3 4)
+imitate 1 driver "$WORLD" --imitate-teacher "${teachers%,}" $DISTILL_ARGS
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
 echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true, \"observe_objects\": 4, \"object_range\": 90.0, \"observe_width\": true}'" >&2

@@ -1,5 +1,5 @@
 """scripts/train_robust_driver.sh, the shipped robust driver's recipe as one command, on a tiny
-budget: five teachers (seeds 0-4), then the student of their mean action (seed 1)."""
+budget: ten teachers (two sets of seeds 0-4, two worlds), then the student of their mean action (seed 1)."""
 
 import os
 import subprocess
@@ -15,25 +15,40 @@ def run(out: Path, **env):
     return subprocess.run(["bash", str(SCRIPT), str(out)], capture_output=True, text=True, env=env, timeout=600)
 
 
-def test_the_recipe_distils_five_teachers_into_one_driver_and_keeps_a_used_directory(tmp_path):
+def test_the_recipe_distils_ten_teachers_of_two_worlds_into_one_driver_and_keeps_a_used_directory(tmp_path):
     import agents
 
     done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER_ARGS="--imitate-box-side keep",
                DISTILL_ARGS="--set hidden_sizes=[32,32]")
     assert done.returncode == 0, done.stderr
-    teachers = [tmp_path / "robust" / f"teacher-seed{s}" / "imitation.pt" for s in range(5)]
-    assert [agents.load_checkpoint(t)["counters"]["seed"] for t in teachers] == [0, 1, 2, 3, 4]
-    # TEACHER_ARGS shape the teachers' labels only: the distillation's labels are the teachers'
-    assert all(agents.load_checkpoint(t)["collector"]["imitation_box_side"] == "keep" for t in teachers)
+    first = [tmp_path / "robust" / f"teacher-seed{s}" / "imitation.pt" for s in range(5)]
+    second = [tmp_path / "robust" / f"teacher2-seed{s}" / "imitation.pt" for s in range(5)]
+    assert [agents.load_checkpoint(t)["counters"]["seed"] for t in first + second] == [0, 1, 2, 3, 4] * 2
+    # TEACHER_ARGS shape the first five's labels only, TEACHER2_ARGS (a faster pace) the second five's
+    assert all(agents.load_checkpoint(t)["collector"]["imitation_box_side"] == "keep" for t in first)
+    assert not any("imitation_pace" in agents.load_checkpoint(t)["collector"] for t in first)
+    assert all(agents.load_checkpoint(t)["collector"]["imitation_pace"] == [0.8, 0.6] for t in second)
+    assert not any("imitation_box_side" in agents.load_checkpoint(t)["collector"] for t in second)
+    # the first five train in TEACHER_WORLD, the second five and the driver in WORLD (fast circuits among its tracks)
+    assert all(agents.load_checkpoint(t)["env_kwargs"]["track_generator"] == {"random": 3, "switchback": 1} for t in first)
     driver = agents.load_checkpoint(tmp_path / "robust" / "driver" / "imitation.pt")
-    assert "imitation_box_side" not in driver["collector"]
+    assert all(agents.load_checkpoint(t)["env_kwargs"] == driver["env_kwargs"] for t in second)
+    assert driver["env_kwargs"]["track_generator"] == {"random": 6, "switchback": 2, "fast": 1}
+    assert not {"imitation_box_side", "imitation_pace"} & set(driver["collector"])
     # DISTILL_ARGS shape the driver's run only: its own network, the teachers' left as the recipe's
     assert driver["config"]["hidden_sizes"] == [32, 32]
-    assert all(agents.load_checkpoint(t)["config"]["hidden_sizes"] == [256, 256] for t in teachers)
+    assert all(agents.load_checkpoint(t)["config"]["hidden_sizes"] == [256, 256] for t in first + second)
     assert driver["counters"]["seed"] == 1 and driver["counters"]["imitation_steps"] == 2048
-    assert driver["collector"]["imitation_teacher"] == ",".join(map(str, teachers))
-    assert driver["env_kwargs"]["track_generator"] == {"random": 3, "switchback": 1}
+    assert driver["collector"]["imitation_teacher"] == ",".join(map(str, first + second))
     assert "driver/imitation.pt in" in done.stderr
+
+    # TEACHER2_WORLD=none: the five-teacher recipe of the drivers shipped before
+    five = run(tmp_path / "five", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER2_WORLD="none",
+               DISTILL_ARGS="--set hidden_sizes=[32,32]")
+    assert five.returncode == 0, five.stderr
+    assert not (tmp_path / "five" / "teacher2-seed0").exists()
+    assert agents.load_checkpoint(tmp_path / "five" / "driver" / "imitation.pt")["collector"]["imitation_teacher"] == \
+        ",".join(str(tmp_path / "five" / f"teacher-seed{s}" / "imitation.pt") for s in range(5))
 
     again = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2")
     assert again.returncode == 2 and "is not empty" in again.stderr
@@ -43,7 +58,7 @@ def test_a_failed_teacher_stops_the_recipe_before_the_distillation(tmp_path):
     done = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="0")
     assert done.returncode == 1
     assert "teacher-seed0 failed" in done.stderr and "--imitate-rounds > 0" in done.stderr
-    assert "the distillation needs all five" in done.stderr and not (tmp_path / "robust" / "driver").exists()
+    assert "the distillation needs all of them" in done.stderr and not (tmp_path / "robust" / "driver").exists()
 
 
 def test_the_recipe_defaults_are_those_of_the_shipped_robust_driver():
