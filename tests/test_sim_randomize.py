@@ -266,6 +266,15 @@ def test_obstacle_centred_puts_boxes_astride_the_centreline_beside_a_free_lane()
         gym.make("drivesim/Track-v0", randomize={"obstacles": 1, "obstacle_centred": -0.5})
 
 
+def _reference_laps_cleanly(env, obs) -> bool:
+    """The reference driver drives the episode just reset to its first lap: one lap, no collision?"""
+    driver, done = drivesim.ReferenceDriver(env), False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(driver(obs))
+        done = terminated or truncated or info["laps"] >= 1
+    return info["laps"] == 1 and info["collisions"] == 0
+
+
 def test_obstacle_cluster_puts_an_episodes_boxes_in_one_stretch_that_the_reference_driver_laps():
     """Spread round the lap, boxes are 100 m and more apart and the object list never holds more than
     one; a slalom or road works put several in it at once (bench/RESULTS.md, thirteenth session)."""
@@ -281,11 +290,7 @@ def test_obstacle_cluster_puts_an_episodes_boxes_in_one_stretch_that_the_referen
             steps = np.diff(np.concatenate([s, [s[0] + length]]))  # round the lap, the last back to the first
             out.append(np.sort(steps)[:-1])  # all but the stretch without boxes
             if seed < 3:
-                driver, done = drivesim.ReferenceDriver(env), False
-                while not done:
-                    obs, _, terminated, truncated, info = env.step(driver(obs))
-                    done = terminated or truncated or info["laps"] >= 1
-                laps += info["laps"] == 1 and info["collisions"] == 0
+                laps += _reference_laps_cleanly(env, obs)
         return out, laps
 
     clustered, laps = gaps({"obstacles": 5, "obstacle_cluster": 1.0})
@@ -319,11 +324,7 @@ def test_obstacle_slalom_puts_four_to_eight_boxes_on_alternate_sides_that_the_re
         steps = np.diff([box["s"] for box in boxes]) % length
         assert np.all(steps >= MIN_SPACING - 1e-6) and np.all(steps <= 1.5 * MIN_SPACING + 1e-6), steps
         if seed < 3:
-            driver, done = drivesim.ReferenceDriver(env), False
-            while not done:
-                obs, _, terminated, truncated, info = env.step(driver(obs))
-                done = terminated or truncated or info["laps"] >= 1
-            laps += info["laps"] == 1 and info["collisions"] == 0
+            laps += _reference_laps_cleanly(env, obs)
     assert laps == 3
     # off by default (the presets' draws are unchanged), and without it a table's boxes are as they were
     assert Randomization.parse("full").obstacle_slalom is None
