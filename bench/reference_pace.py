@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import inspect
 import json
 import math
 import os
@@ -26,20 +27,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import drivesim  # noqa: E402
 from drivesim.evaluation import (HELDOUT_SEED_START, TEST_SEED_START, heldout_tracks, parallel_lap_trials,  # noqa: E402
                                  randomized_settings, relative_lap_times)
+from drivesim_cli.imitate import pace  # noqa: E402  (--imitate-pace's own argparse type)
 
-#: the usual reference driver's pace, as it drives and as lap times are judged
-USUAL_PACE = (0.75, 0.55)
-
-
-def pace(text: str) -> tuple[float, float]:
-    """argparse type: CORNER,BRAKE, two shares of the grip budget in (0, 1]."""
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 2 or not all(math.isfinite(v) and 0 < v <= 1 for v in values):
-        raise argparse.ArgumentTypeError(f"expected CORNER,BRAKE, two shares of the grip budget in (0, 1], got {text!r}")
-    return values
+#: the usual reference driver's pace (its own defaults), as it drives and as lap times are judged
+USUAL_PACE = tuple(inspect.signature(drivesim.ReferenceDriver).parameters[name].default
+                   for name in ("lat_accel", "brake_accel"))
 
 
 def _driver(corner: float, brake: float):
