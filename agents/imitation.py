@@ -24,6 +24,9 @@ their own observations in ``info["expert_action"]`` (at reset and at every step)
 an expert that reads the env's state run in the env's worker processes. drivesim's command
 line wires its reference driver in (``drivesim train --imitate STEPS``; with
 ``--set vectorization=async``, as ``drivesim.driver.ExpertLabels`` in each worker process).
+An optional ``weigh(obs, episode_start, info) -> weights`` (``(num_envs,)``, each >= 0) gives each
+state its weight in the fit: a rare state that matters (drivesim: a car or a box the expert
+drives round, ``--imitate-hazard-weight``) can count for more than a plain stretch of road.
 """
 
 from __future__ import annotations
@@ -39,6 +42,8 @@ import torch
 from .config import ConfigError
 
 Expert = Callable[[np.ndarray, np.ndarray], np.ndarray]
+#: ``weigh(obs, episode_start, info) -> (num_envs,)`` weights of the states just labelled
+Weigh = Callable[[np.ndarray, np.ndarray, dict], np.ndarray]
 #: where envs that label their own observations put the label (``expert=None``)
 EXPERT_KEY = "expert_action"
 
@@ -115,25 +120,40 @@ class RoundStats:
     seconds: float
 
 
+def _state_weights(values, n: int) -> np.ndarray:
+    """``weigh``'s answer, checked: ``n`` finite weights >= 0."""
+    w = np.asarray(values, dtype=np.float32)
+    if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"imitate: weigh must give {n} finite weights >= 0 (one a sub-env), got {values!r}")
+    return w
+
+
 def _policy_loss(actor, obs_n: torch.Tensor, target: torch.Tensor, weights: torch.Tensor | None = None,
-                 bounds: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+                 bounds: tuple[torch.Tensor, torch.Tensor] | None = None,
+                 state_weights: torch.Tensor | None = None) -> torch.Tensor:
+    """The fit's loss; ``state_weights`` (one a sample): their weighted mean instead of the mean."""
     d = actor.dist(obs_n)
     if actor.discrete:
-        return -d.log_prob(target).mean()
-    err = d.mean - target
-    if bounds is not None:  # ImitationConfig.clip_aware: beyond a saturated label's bound is no error
-        low, high = bounds
-        err = torch.where(target >= high, err.clamp(max=0.0), torch.where(target <= low, err.clamp(min=0.0), err))
-    err = err ** 2
-    return (err if weights is None else err * weights).sum(-1).mean()
+        per_state = -d.log_prob(target)
+    else:
+        err = d.mean - target
+        if bounds is not None:  # ImitationConfig.clip_aware: beyond a saturated label's bound is no error
+            low, high = bounds
+            err = torch.where(target >= high, err.clamp(max=0.0), torch.where(target <= low, err.clamp(min=0.0), err))
+        err = err ** 2
+        per_state = (err if weights is None else err * weights).sum(-1)
+    if state_weights is None:
+        return per_state.mean()
+    return (per_state * state_weights).sum() / state_weights.sum().clamp(min=1e-12)
 
 
 def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: ImitationConfig, seed: int = 0,
-            report: Callable[[RoundStats], None] | None = None) -> list[RoundStats]:
+            report: Callable[[RoundStats], None] | None = None, weigh: Weigh | None = None) -> list[RoundStats]:
     """Fit ``agent``'s actor (and observation normaliser) to ``expert`` by DAgger on ``envs``
     (a SAME_STEP-autoreset vector env of the agent's spaces; ``expert=None``: the envs' own
     ``info["expert_action"]``); returns one RoundStats per round, also passed to ``report`` as
-    each round ends."""
+    each round ends. ``weigh``: each state's weight in the fit (None: all alike); the losses
+    reported are then weighted means."""
     cfg.validate()
     n = envs.num_envs
     per_round = max(1, cfg.steps // cfg.rounds // n)  # policy steps of each sub-env per round
@@ -154,6 +174,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
         bounds = (torch.as_tensor(space.low, dtype=torch.float32), torch.as_tensor(space.high, dtype=torch.float32))
     obs_chunks: list[np.ndarray] = []
     label_chunks: list[np.ndarray] = []
+    weight_chunks: list[np.ndarray] = []
     obs, info = envs.reset(seed=seed)
     episode_start = np.ones(n, bool)
     out: list[RoundStats] = []
@@ -162,12 +183,15 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
         beta = cfg.beta_decay ** i
         obs_buf = np.zeros((per_round, n, *obs.shape[1:]), np.float32)
         label_buf = None
+        weight_buf = np.ones((per_round, n), np.float32)
         episodes = terminated = 0
         for t in range(per_round):
             labels = np.asarray(expert(obs, episode_start)) if expert is not None else _info_labels(info)
             if label_buf is None:
                 label_buf = np.zeros((per_round, *labels.shape), labels.dtype)
             obs_buf[t], label_buf[t] = obs, labels
+            if weigh is not None:
+                weight_buf[t] = _state_weights(weigh(obs, episode_start, info), n)
             actions = labels
             if beta < 1.0:
                 student = agent.deterministic(obs)
@@ -179,14 +203,19 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
             terminated += int(term.sum())
         new_obs = obs_buf.reshape(per_round * n, *obs.shape[1:])
         new_labels = label_buf.reshape(per_round * n, *label_buf.shape[2:])
+        new_weights = torch.from_numpy(weight_buf.reshape(per_round * n)) if weigh is not None else None
         agent.obs_norm.update(new_obs)
         with torch.no_grad():
             new_loss = float(_policy_loss(agent.actor, torch.from_numpy(agent.obs_norm(new_obs)),
-                                          torch.from_numpy(new_labels), weights, bounds))
+                                          torch.from_numpy(new_labels), weights, bounds, new_weights))
         obs_chunks.append(new_obs)
         label_chunks.append(new_labels)
         data_obs = torch.from_numpy(agent.obs_norm(np.concatenate(obs_chunks)))
         data_labels = torch.from_numpy(np.concatenate(label_chunks))
+        data_weights = None
+        if weigh is not None:
+            weight_chunks.append(new_weights)
+            data_weights = torch.cat(weight_chunks)
         if not discrete:
             data_labels = data_labels.float()
         size = len(data_obs)
@@ -194,12 +223,13 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
             perm = torch.randperm(size, generator=generator)
             for start in range(0, size, cfg.batch_size):
                 idx = perm[start:start + cfg.batch_size]
-                loss = _policy_loss(agent.actor, data_obs[idx], data_labels[idx], weights, bounds)
+                loss = _policy_loss(agent.actor, data_obs[idx], data_labels[idx], weights, bounds,
+                                    None if data_weights is None else data_weights[idx])
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()
         with torch.no_grad():
-            fit = float(_policy_loss(agent.actor, data_obs, data_labels, weights, bounds))
+            fit = float(_policy_loss(agent.actor, data_obs, data_labels, weights, bounds, data_weights))
         stats = RoundStats(i, beta, per_round * n, episodes, terminated / episodes if episodes else 0.0, new_loss, fit,
                            time.perf_counter() - t0)
         out.append(stats)

@@ -49,6 +49,8 @@ class _Box:
 #: the info key under which :class:`ExpertLabels` gives the reference driver's action (the one
 #: ``agents.imitation`` reads; the simulator imports nothing from agents, so it is spelled twice)
 EXPERT_KEY = "expert_action"
+#: where :class:`ExpertLabels` says whether a box or a car shaped that action (``ReferenceDriver.hazard``)
+HAZARD_KEY = "expert_hazard"
 
 
 class ReferenceDriver:
@@ -72,6 +74,8 @@ class ReferenceDriver:
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
+    After each call ``driver.hazard`` says whether a box or a car shaped that action: its path is
+    moved across for a box within the lookahead, or it follows, passes or moves back after passing a car.
     """
 
     def __init__(self, env, lat_accel: float = 0.75, brake_accel: float = 0.55, max_speed: float = 40.0,
@@ -100,6 +104,7 @@ class ReferenceDriver:
         self._friction: float | None = None
         self._idx = None
         self._traffic = _TrafficPlanner(side_gap=float(pass_gap))
+        self.hazard = False
 
     @property
     def _sim(self):
@@ -262,9 +267,12 @@ class ReferenceDriver:
         n = self._n
         j = i
         acc = 0.0
+        offset = self._offset
+        box_near = offset[i] != 0.0
         while acc < ld:
             acc += self._seg[j]
             j = (j + 1) % n
+            box_near = box_near or offset[j] != 0.0
             if j == i:
                 break
         fleet = getattr(sim, "fleet", None)
@@ -272,6 +280,7 @@ class ReferenceDriver:
         if fleet is not None:
             shift, accel = self._traffic(sim, self, i, x, y, v)
             reversing = self._traffic.reversing  # boxed in behind a car it turned out round too late
+        self.hazard = bool(box_near or shift or accel is not None)
         if shift:  # beside the planned path, to pass a car
             tx, ty = self._px[j] + shift * self._nx[j] - rx, self._py[j] + shift * self._ny[j] - ry
         else:
@@ -311,7 +320,7 @@ class ExpertLabels(gym.Wrapper):
     (``agents.imitation``) computed in the env's own process, so that a vector env of worker
     processes (``gymnasium.vector.AsyncVectorEnv``) labels its sub-envs in parallel. The driver
     is called exactly where an in-process expert would be: once per observation, reset with
-    each episode, so the labels are the same."""
+    each episode, so the labels are the same. ``info["expert_hazard"]``: its ``hazard`` with each label."""
 
     def __init__(self, env: gym.Env, **driver_kwargs):
         super().__init__(env)
@@ -321,12 +330,14 @@ class ExpertLabels(gym.Wrapper):
         obs, info = self.env.reset(**kwargs)
         self.driver.reset()
         info[EXPERT_KEY] = self.driver(obs)
+        info[HAZARD_KEY] = self.driver.hazard
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if not (terminated or truncated):  # the episode's last observation is never labelled
             info[EXPERT_KEY] = self.driver(obs)
+            info[HAZARD_KEY] = self.driver.hazard
         return obs, reward, terminated, truncated, info
 
 

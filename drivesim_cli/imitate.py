@@ -39,6 +39,14 @@ def pace(text: str) -> tuple[float, float]:
     return values
 
 
+def hazard_weight(text: str) -> float:
+    """argparse type: a weight > 0 (finite)."""
+    values = _numbers(text, "a number")
+    if len(values) != 1 or not (math.isfinite(values[0]) and values[0] > 0):
+        raise argparse.ArgumentTypeError(f"expected one weight > 0, got {text!r}")
+    return values[0]
+
+
 def margins(text: str) -> tuple[float, float]:
     """argparse type: BOX,CAR, two gaps in metres, each >= 0."""
     values = _numbers(text, "BOX,CAR in metres")
@@ -66,6 +74,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
     from agents.imitation import ImitationConfig, imitate
     from agents.rollout import make_vector_env
     from agents.train import RunState, seed_everything, usable_threads, write_run_checkpoint
+    from drivesim.driver import HAZARD_KEY
 
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
@@ -76,13 +85,32 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         expert_kwargs.update(zip(("lat_accel", "brake_accel"), args.imitate_pace))
     if args.imitate_box_side:
         expert_kwargs["box_side"] = args.imitate_box_side
+    weigh = None
+    heavy = args.imitate_hazard_weight
     if args.imitate_teacher:  # students' mean action: needs no view of the env's state, any vectorization
+        if heavy is not None and cfg.vectorization == "async":
+            raise CLIError("--imitate-hazard-weight with --imitate-teacher needs the sub-envs in this process: "
+                           "--set vectorization=sync or auto")
         expert = ensemble_teacher(args.imitate_teacher, args.env, env_kwargs)
         envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
+        if heavy is not None:  # the reference driver runs beside the teachers, only to say where the hazards are
+            drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
+
+            def weigh(obs, episode_start, info):
+                for i in np.flatnonzero(episode_start):
+                    drivers[i].reset()
+                flags = []
+                for d in drivers:
+                    d()  # its action is not used, only whether a hazard shaped it
+                    flags.append(d.hazard)
+                return np.where(flags, heavy, 1.0)
     elif cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
         envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs, expert_kwargs)] * cfg.num_envs,
                                          autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
         expert = None
+        if heavy is not None:
+            def weigh(obs, episode_start, info):
+                return np.where(np.asarray(info[HAZARD_KEY], bool), heavy, 1.0)
     else:
         envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
         drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e), **expert_kwargs) for e in envs.envs]
@@ -91,6 +119,10 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
             for i in np.flatnonzero(episode_start):
                 drivers[i].reset()
             return np.stack([d() for d in drivers]).astype(np.float32)
+
+        if heavy is not None:  # the hazards of the labels just given
+            def weigh(obs, episode_start, info):
+                return np.array([heavy if d.hazard else 1.0 for d in drivers])
 
     def save(path: Path, rounds) -> RunState:
         """The student as it is now, after ``rounds``, written (atomically) to ``path``."""
@@ -103,6 +135,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                               **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {}),
                               **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
                               **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
+                              **({"imitation_hazard_weight": heavy} if heavy is not None else {}),
                               **({"imitation_clip_aware": True} if args.imitate_clip_aware else {})},
                              with_critic=False)  # DAgger fits the actor only
         return state
@@ -135,7 +168,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
             rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds,
                                                                   action_weights=args.imitate_weights,
                                                                   clip_aware=args.imitate_clip_aware),
-                             seed=args.seed, report=report)
+                             seed=args.seed, report=report, weigh=weigh)
     finally:
         envs.close()
     # the imitation's own driver, before RL touches it (drivesim eval --checkpoint RUN/imitation.pt)

@@ -167,6 +167,42 @@ def test_clip_aware_fit_executes_the_saturated_labels_that_plain_squared_error_r
     assert np.mean(clip_aware < 1e-6) > np.mean(plain < 1e-6) + 0.2
 
 
+def test_state_weights_choose_which_states_the_fit_follows():
+    """``weigh``: MountainCarContinuous's expert pushes the way the car moves. Weight 0 on the
+    states where it moves left: the student never learns to push left there, and pushes left
+    no more than it did before the fit; all weights 1 fits both ways. A weigh that gives the wrong
+    number of weights, or a negative one, is refused by name."""
+
+    def fit(weigh):
+        torch.manual_seed(0)
+        cfg = make_config("ppo", {"num_envs": 2})
+        envs = make_vector_env("MountainCarContinuous-v0", None, 2)
+        agent = make_agent("ppo", cfg, envs.single_observation_space, envs.single_action_space)
+        imitate(agent, envs, _mountaincar_expert, ImitationConfig(steps=4000, rounds=2, epochs=4, batch_size=256),
+                seed=0, weigh=weigh)
+        envs.close()
+        return agent
+
+    def pushes(agent):  # the student's mean push where the car moves left and where it moves right
+        envs = make_vector_env("MountainCarContinuous-v0", None, 1)
+        (obs, _), left, right = envs.reset(seed=5), [], []
+        for _ in range(400):
+            label = _mountaincar_expert(obs, None)
+            (left if obs[0, 1] < 0 else right).append(float(agent.deterministic(obs)[0, 0]))
+            obs, *_ = envs.step(label)
+        envs.close()
+        return np.mean(left), np.mean(right)
+
+    alike = pushes(fit(lambda obs, start, info: np.ones(len(obs))))
+    rightward_only = pushes(fit(lambda obs, start, info: (obs[:, 1] >= 0).astype(float)))
+    assert alike[0] < -0.5 and alike[1] > 0.5, alike  # learnt both pushes
+    assert rightward_only[1] > 0.5 and rightward_only[0] > alike[0] + 0.5, (alike, rightward_only)
+    for bad, message in ((lambda obs, start, info: np.ones(3), "2 finite weights"),
+                         (lambda obs, start, info: -np.ones(2), ">= 0")):
+        with pytest.raises(ValueError, match=message):
+            fit(bad)
+
+
 def test_a_clip_aware_setting_that_is_not_a_bool_is_named():
     with pytest.raises(ConfigError, match="clip_aware"):
         ImitationConfig(clip_aware="yes").validate()
@@ -250,6 +286,13 @@ def test_drivesim_train_imitate_teacher_distils_checkpoints_into_one_student(tmp
         teachers.append(str(tmp_path / f"t{seed}" / "imitation.pt"))
     code, _, err = train(tmp_path / "student", "--seed", "5", "--imitate-teacher", ",".join(teachers))
     assert code == 0, err
+    # the reference driver beside the teachers says where the hazards are: another fit, recorded
+    code, _, err = train(tmp_path / "heavy", "--seed", "5", "--imitate-teacher", ",".join(teachers),
+                         "--imitate-hazard-weight", "3", kwargs='{"track": "oval", "max_steps": 300, "obstacles": '
+                         '[{"s": 60.0, "offset": 0.0, "length": 1.0, "width": 1.0}]}')
+    assert code == 0, err
+    heavy = agents.load_checkpoint(tmp_path / "heavy" / "imitation.pt")
+    assert heavy["collector"]["imitation_hazard_weight"] == 3.0
     student = agents.load_policy(tmp_path / "student" / "imitation.pt")
     assert agents.load_checkpoint(tmp_path / "student" / "imitation.pt")["collector"]["imitation_teacher"] == ",".join(teachers)
     ensemble = [agents.load_policy(t) for t in teachers]
@@ -289,13 +332,14 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
     # labels with a wider gap to passed cars, passing boxes on the car's side, fitted clip-aware
     train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep", "--imitate-clip-aware",
-          "--imitate-pace", "0.8,0.6")
+          "--imitate-pace", "0.8,0.6", "--imitate-hazard-weight", "3")
     collector = agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]
     assert collector["imitation_margins"] == [1.5, 2.4] and collector["imitation_box_side"] == "keep"
-    assert collector["imitation_pace"] == [0.8, 0.6]
+    assert collector["imitation_pace"] == [0.8, 0.6] and collector["imitation_hazard_weight"] == 3.0
     assert collector["imitation_clip_aware"] is True
     train(tmp_path / "short", 2000, 2)
-    assert not {"imitation_clip_aware", "imitation_pace"} & set(agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"])
+    assert not {"imitation_clip_aware", "imitation_pace", "imitation_hazard_weight"} & set(
+        agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"])
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
     assert not list((tmp_path / "short").glob("imitation-round*.pt"))  # off by default
@@ -325,6 +369,12 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-margins", "1.5,2",
       "--imitate-teacher", "pretrained-robust"], "give one of them"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-box-side", "keep"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-hazard-weight", "3"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-hazard-weight", "0"], "one weight > 0"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-hazard-weight", "3,1"], "one weight > 0"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-hazard-weight", "heavy"], "expected a number"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-hazard-weight", "3", "--imitate-teacher",
+      "pretrained-robust", "--set", "vectorization=async"], "needs the sub-envs in this process"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-pace", "0.8,0.6"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pace", "0.8"], "CORNER,BRAKE"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pace", "0.8,1.2"], "(0, 1]"),

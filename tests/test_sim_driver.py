@@ -183,3 +183,45 @@ def test_reference_driver_box_side_keep_chooses_again_each_episode():
             assert not term and info["collisions"] == 0
     assert {start for start, _ in sides.values()} == {False, True}  # both sides occur
     assert all(start == passed for start, passed in sides.values()), sides
+
+
+def _hazard_stretches(driver, env, seed=0):
+    """Where along the lap (progress, m) the driver's ``hazard`` was set, and the lap's info."""
+    obs, info = env.reset(seed=seed)
+    driver.reset()
+    flagged = []
+    while True:
+        action = driver(obs)
+        if driver.hazard:
+            flagged.append(info["progress"])
+        obs, _, term, trunc, info = env.step(action)
+        if info["laps"] >= 1 or term or trunc:
+            return np.array(flagged), info
+
+
+def test_reference_driver_hazard_marks_the_stretches_where_a_box_or_a_car_shapes_its_action():
+    """``hazard``: never on an empty oval; from some tens of metres before a box on the path to
+    past it, and nowhere else; behind and beside the stopped car of ``traffic-stopped-bend``
+    (at 180 m). ``ExpertLabels`` gives it with each label."""
+    from scenarios.registry import make
+    from drivesim.driver import ExpertLabels, HAZARD_KEY
+
+    plain = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0, max_steps=3000)
+    flagged, info = _hazard_stretches(drivesim.ReferenceDriver(plain), plain)
+    assert info["laps"] == 1 and len(flagged) == 0
+    boxed = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0, max_steps=3000,
+                     obstacles=[{"s": 200.0, "offset": 0.0, "length": 1.0, "width": 1.0}])
+    flagged, info = _hazard_stretches(drivesim.ReferenceDriver(boxed), boxed)
+    assert info["laps"] == 1 and info["collisions"] == 0
+    assert 140.0 < flagged.min() < 180.0 and 200.0 < flagged.max() < 260.0, (flagged.min(), flagged.max())
+    env = make("traffic-stopped-bend")
+    flagged, info = _hazard_stretches(drivesim.ReferenceDriver(env), env)
+    assert info["laps"] == 1 and info["collisions"] == 0
+    assert flagged.min() < 120.0 and np.all(flagged < 260.0) and np.any((flagged > 170) & (flagged < 190))
+    labelled = ExpertLabels(make("traffic-stopped-bend"))
+    _, info = labelled.reset(seed=0)
+    seen = [info[HAZARD_KEY]]
+    for _ in range(300):
+        _, _, term, trunc, info = labelled.step(info["expert_action"])
+        seen.append(info[HAZARD_KEY])
+    assert not seen[0] and any(seen) and all(isinstance(h, bool) for h in seen)
