@@ -204,7 +204,7 @@ def main() -> None:
         trials = {name: parallel_lap_trials(d, tracks, args.workers, **randomized_settings(base, randomize))
                   for name, d in drivers.items()}
         rows = [judge("reference driver", reference, reference)] + [judge(n, tr, reference) for n, tr in trials.items()]
-        print_world(f"{world} ({args.tracks} test tracks, randomize={json.dumps(randomize)}; "
+        print_world(f"{world} ({args.tracks} {args.track_set} tracks, randomize={json.dumps(randomize)}; "
                     f"{time.perf_counter() - t:.0f} s)", rows)
         results[world] = {"randomize": randomize, "drivers": {r["driver"]: r for r in rows[1:]}, "reference": rows[0],
                           "breakdown": {n: breakdown(tr, reference) for n, tr in trials.items()},
