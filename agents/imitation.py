@@ -6,7 +6,7 @@ may see more than the policy does (a "privileged" teacher, as in Chen et al. 201
 
 Each round drives the vector env ``envs`` for ``steps / rounds`` steps with a mixture: in each
 sub-env and at each step, the expert's action with probability ``beta`` (1 in the first round,
-then ``beta_decay`` times the last), the student's deterministic action otherwise. Every state
+then ``beta_decay`` times the last, never below ``beta_min``), the student's deterministic action otherwise. Every state
 visited is labelled with the expert's action, and the student's actor is then fitted to *all*
 labels so far (the aggregated data set): the mean action by squared error for a Box action
 space, the logits by cross-entropy for a Discrete one. So the later rounds gather the states
@@ -66,6 +66,11 @@ class ImitationConfig:
     """Rounds of (drive, label, fit); each drives ``steps / rounds`` steps."""
     beta_decay: float = 0.5
     """The expert drives with probability 1 in round 0 and ``beta_decay ** i`` in round i."""
+    beta_min: float = 0.0
+    """A floor under the expert's share: round i's is ``max(beta_min, beta_decay ** i)``. Above 0,
+    the expert goes on driving part of every round, so the states it drives into (drivesim: past a
+    car, round a box) stay a share of the aggregated data set however many rounds follow, rather
+    than being outnumbered by the states the student's own mistakes lead to."""
     epochs: int = 4
     """Passes over the aggregated data set after each round."""
     batch_size: int = 1024
@@ -90,8 +95,10 @@ class ImitationConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
                 raise ConfigError(f"imitation {name}: must be a positive whole number, got {value!r}")
-        if not 0.0 <= self.beta_decay <= 1.0:
-            raise ConfigError(f"imitation beta_decay: must be in [0, 1], got {self.beta_decay!r}")
+        for name in ("beta_decay", "beta_min"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+                raise ConfigError(f"imitation {name}: must be in [0, 1], got {value!r}")
         if not isinstance(self.clip_aware, bool):
             raise ConfigError(f"imitation clip_aware: must be true or false, got {self.clip_aware!r}")
         if not self.lr > 0:
@@ -180,7 +187,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
     out: list[RoundStats] = []
     for i in range(cfg.rounds):
         t0 = time.perf_counter()
-        beta = cfg.beta_decay ** i
+        beta = max(cfg.beta_min, cfg.beta_decay ** i)
         obs_buf = np.zeros((per_round, n, *obs.shape[1:]), np.float32)
         label_buf = None
         weight_buf = np.ones((per_round, n), np.float32)

@@ -47,6 +47,14 @@ def hazard_weight(text: str) -> float:
     return values[0]
 
 
+def expert_share(text: str) -> float:
+    """argparse type: a share in [0, 1]."""
+    values = _numbers(text, "a share of the steps")
+    if len(values) != 1 or not (math.isfinite(values[0]) and 0 <= values[0] <= 1):
+        raise argparse.ArgumentTypeError(f"expected one share of the steps in [0, 1], got {text!r}")
+    return values[0]
+
+
 def margins(text: str) -> tuple[float, float]:
     """argparse type: BOX,CAR, two gaps in metres, each >= 0."""
     values = _numbers(text, "BOX,CAR in metres")
@@ -136,6 +144,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                               **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
                               **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
                               **({"imitation_hazard_weight": heavy} if heavy is not None else {}),
+                              **({"imitation_expert_floor": args.imitate_expert_floor} if args.imitate_expert_floor else {}),
                               **({"imitation_clip_aware": True} if args.imitate_clip_aware else {})},
                              with_critic=False)  # DAgger fits the actor only
         return state
@@ -167,7 +176,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         with log:
             rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds,
                                                                   action_weights=args.imitate_weights,
-                                                                  clip_aware=args.imitate_clip_aware),
+                                                                  clip_aware=args.imitate_clip_aware,
+                                                                  beta_min=args.imitate_expert_floor or 0.0),
                              seed=args.seed, report=report, weigh=weigh)
     finally:
         envs.close()

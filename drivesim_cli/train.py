@@ -11,7 +11,7 @@ from drivesim.driver import BOX_SIDES, SIDE_CHOICE_DISTANCE  # imported with dri
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
-from drivesim_cli.imitate import IMITABLE, action_weights, hazard_weight, imitation_state, margins, pace
+from drivesim_cli.imitate import IMITABLE, action_weights, expert_share, hazard_weight, imitation_state, margins, pace
 from drivesim_cli.checks import seed as seed_type
 from drivesim_cli.ray_support import add_ray_arguments, check_workers, session
 
@@ -107,6 +107,10 @@ def add_train_parser(sub) -> None:
                         "steers round a box, follows, passes or moves back after passing a car) weighs W times a "
                         "plain one (default 1: all alike); with --imitate-teacher the reference runs beside the "
                         "teachers only to say where those states are")
+    p.add_argument("--imitate-expert-floor", type=expert_share, default=None, metavar="F",
+                   help="the expert (the reference driver or --imitate-teacher) drives at least this share of every "
+                        "DAgger round's steps (default 0: its share halves each round, 1, 0.5, 0.25, ...), so that the "
+                        "states it drives into stay in the data however many rounds the student drives itself")
     p.add_argument("--imitate-box-side", choices=BOX_SIDES, default=None,
                    help="where a box has room on both sides, the reference driver's labels pass it on the side with "
                         f"more room (room, as it drives) or on the side of its centre the car is on "
@@ -152,9 +156,10 @@ def run_train(args) -> int:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
     if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
             or args.imitate_margins or args.imitate_box_side or args.imitate_pace or args.imitate_clip_aware
-            or args.imitate_hazard_weight is not None) and not args.imitate:
+            or args.imitate_hazard_weight is not None or args.imitate_expert_floor is not None) and not args.imitate:
         raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
-                       "--imitate-box-side, --imitate-pace, --imitate-hazard-weight and --imitate-keep-rounds apply "
+                       "--imitate-box-side, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
+                       "--imitate-keep-rounds apply "
                        "to --imitate's fit: give --imitate STEPS")
     for shaping in ("margins", "box_side", "pace"):
         if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):

@@ -57,7 +57,30 @@ def test_same_seed_same_student():
     assert all(torch.equal(a, b) for a, b in zip(run(), run()))
 
 
-@pytest.mark.parametrize("bad", [{"steps": 0}, {"rounds": -1}, {"beta_decay": 1.5}, {"lr": 0.0}, {"batch_size": 2.5}])
+def test_an_expert_floor_keeps_the_expert_driving_its_share_of_every_round():
+    """beta_min: the expert's share never falls below it; at 1 every round is the expert's own
+    driving, so none of its episodes ends in the student's mistakes."""
+
+    def run(beta_min):
+        torch.manual_seed(0)
+        cfg = make_config("hybrid", {"num_envs": 2})
+        envs = make_vector_env("CartPole-v1", None, 2)
+        agent = make_agent("hybrid", cfg, envs.single_observation_space, envs.single_action_space)
+        rounds = imitate(agent, envs, _cartpole_expert, ImitationConfig(steps=2000, rounds=4, epochs=1, batch_size=128,
+                                                                        beta_min=beta_min), seed=0)
+        envs.close()
+        return rounds
+
+    assert [r.beta for r in run(0.3)] == [1.0, 0.5, 0.3, 0.3]
+    floored, free = run(1.0), run(0.0)
+    assert [r.beta for r in floored] == [1.0] * 4 and [r.beta for r in free] == [1.0, 0.5, 0.25, 0.125]
+    # the expert balances the pole to the 500-step limit, so no episode of its driving ends with the pole down;
+    # a student fitted for one epoch a round drops it
+    assert all(r.terminated == 0 for r in floored) and any(r.terminated > 0 for r in free[1:])
+
+
+@pytest.mark.parametrize("bad", [{"steps": 0}, {"rounds": -1}, {"beta_decay": 1.5}, {"beta_min": -0.1}, {"beta_min": 2},
+                                 {"lr": 0.0}, {"batch_size": 2.5}])
 def test_bad_imitation_settings_are_named(bad):
     name = next(iter(bad))
     with pytest.raises(ConfigError, match=name):
@@ -332,13 +355,14 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
     # labels with a wider gap to passed cars, passing boxes on the car's side, fitted clip-aware
     train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep", "--imitate-clip-aware",
-          "--imitate-pace", "0.8,0.6", "--imitate-hazard-weight", "3")
+          "--imitate-pace", "0.8,0.6", "--imitate-hazard-weight", "3", "--imitate-expert-floor", "0.6")
     collector = agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]
     assert collector["imitation_margins"] == [1.5, 2.4] and collector["imitation_box_side"] == "keep"
     assert collector["imitation_pace"] == [0.8, 0.6] and collector["imitation_hazard_weight"] == 3.0
-    assert collector["imitation_clip_aware"] is True
+    assert collector["imitation_clip_aware"] is True and collector["imitation_expert_floor"] == 0.6
+    assert (tmp_path / "wide" / "imitation.csv").read_text().splitlines()[2].startswith("1,0.6,")  # round 2: floored
     train(tmp_path / "short", 2000, 2)
-    assert not {"imitation_clip_aware", "imitation_pace", "imitation_hazard_weight"} & set(
+    assert not {"imitation_clip_aware", "imitation_pace", "imitation_hazard_weight", "imitation_expert_floor"} & set(
         agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"])
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
@@ -375,6 +399,9 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-hazard-weight", "heavy"], "expected a number"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-hazard-weight", "3", "--imitate-teacher",
       "pretrained-robust", "--set", "vectorization=async"], "needs the sub-envs in this process"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-expert-floor", "0.25"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-expert-floor", "1.5"], "share of the steps in [0, 1]"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-expert-floor", "some"], "expected a share"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-pace", "0.8,0.6"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pace", "0.8"], "CORNER,BRAKE"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pace", "0.8,1.2"], "(0, 1]"),
