@@ -95,6 +95,10 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         expert_kwargs["box_side"] = args.imitate_box_side
     weigh = None
     heavy = args.imitate_hazard_weight
+
+    def hazard_weights(flags) -> np.ndarray:  # --imitate-hazard-weight: W where a hazard shaped the label, else 1
+        return np.where(np.asarray(flags, bool), heavy, 1.0)
+
     if args.imitate_teacher:  # students' mean action: needs no view of the env's state, any vectorization
         if heavy is not None and cfg.vectorization == "async":
             raise CLIError("--imitate-hazard-weight with --imitate-teacher needs the sub-envs in this process: "
@@ -105,32 +109,25 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
             drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e)) for e in envs.envs]
 
             def weigh(obs, episode_start, info):
-                for i in np.flatnonzero(episode_start):
-                    drivers[i].reset()
-                flags = []
-                for d in drivers:
-                    d()  # its action is not used, only whether a hazard shaped it
-                    flags.append(d.hazard)
-                return np.where(flags, heavy, 1.0)
+                _drive(drivers, episode_start)  # its actions are not used, only whether a hazard shaped them
+                return hazard_weights([d.hazard for d in drivers])
     elif cfg.vectorization == "async":  # a process per sub-env, each labelling its own observations
         envs = gym.vector.AsyncVectorEnv([functools.partial(_labelled_env, args.env, env_kwargs, expert_kwargs)] * cfg.num_envs,
                                          autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
         expert = None
         if heavy is not None:
             def weigh(obs, episode_start, info):
-                return np.where(np.asarray(info[HAZARD_KEY], bool), heavy, 1.0)
+                return hazard_weights(info[HAZARD_KEY])
     else:
         envs = make_vector_env(args.env, env_kwargs, cfg.num_envs, cfg.vectorization)
         drivers = [drivesim.ReferenceDriver(getattr(e, "unwrapped", e), **expert_kwargs) for e in envs.envs]
 
         def expert(obs, episode_start):
-            for i in np.flatnonzero(episode_start):
-                drivers[i].reset()
-            return np.stack([d() for d in drivers]).astype(np.float32)
+            return np.stack(_drive(drivers, episode_start)).astype(np.float32)
 
         if heavy is not None:  # the hazards of the labels just given
             def weigh(obs, episode_start, info):
-                return np.array([heavy if d.hazard else 1.0 for d in drivers])
+                return hazard_weights([d.hazard for d in drivers])
 
     def save(path: Path, rounds) -> RunState:
         """The student as it is now, after ``rounds``, written (atomically) to ``path``."""
@@ -186,6 +183,15 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
     steps, seconds = sum(r.steps for r in rounds), sum(r.seconds for r in rounds)
     echo(f"imitation: {steps:,} labelled steps in {seconds:.0f} s (its driver: {out / 'imitation.pt'}); RL follows")
     return state, cfg, None
+
+
+def _drive(drivers: list, episode_start) -> list:
+    """Each sub-env's reference driver called once, reset first where an episode starts: their actions."""
+    import numpy as np
+
+    for i in np.flatnonzero(episode_start):
+        drivers[i].reset()
+    return [d() for d in drivers]
 
 
 def ensemble_teacher(spec: str, env_id: str, env_kwargs: dict):

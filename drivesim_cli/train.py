@@ -159,8 +159,7 @@ def run_train(args) -> int:
             or args.imitate_hazard_weight is not None or args.imitate_expert_floor is not None) and not args.imitate:
         raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
                        "--imitate-box-side, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
-                       "--imitate-keep-rounds apply "
-                       "to --imitate's fit: give --imitate STEPS")
+                       "--imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
     for shaping in ("margins", "box_side", "pace"):
         if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
             flag = "--imitate-" + shaping.replace("_", "-")
