@@ -24,10 +24,12 @@ from .car import G
 from .polyline import vertex_curvature
 from .tracks import Track
 
-__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "SIDE_CHOICE_DISTANCE"]
+__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "PASS_SIDES", "SIDE_CHOICE_DISTANCE"]
 
 #: ``ReferenceDriver(box_side=...)``'s choices
 BOX_SIDES = ("room", "keep")
+#: ``ReferenceDriver(pass_side=...)``'s choices
+PASS_SIDES = ("near", "left")
 #: box_side="keep" chooses a box's side this far before it (m along the road): the default
 #: ``ray_range``, where the object list (``observe_objects``) first shows it
 SIDE_CHOICE_DISTANCE = 50.0
@@ -71,6 +73,11 @@ class ReferenceDriver:
             and fitted to both it may drive between them, into the box; its own place it reads exactly.
             bench/RESULTS.md measures what it gains ("Which side of a box") and finds noise is not
             the whole cause ("A tracked object list").
+        pass_side: which side of a car it passes where both sides have room and are clear. ``"near"``:
+            the side nearer its own place across the road. ``"left"``: the left (+ offset), as drivers
+            overtake. For labels: behind a car in the middle of the road "near" flips with a few cm of
+            the car's own offset, and a student fitted to both sides drives between them, into the car;
+            "left" depends only on what it sees (the car's offset, the road's width, the other cars).
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
@@ -80,7 +87,7 @@ class ReferenceDriver:
 
     def __init__(self, env, lat_accel: float = 0.75, brake_accel: float = 0.55, max_speed: float = 40.0,
                  lookahead: tuple[float, float, float, float] = (3.0, 0.45, 5.0, 22.0), obstacle_margin: float = 1.5,
-                 pass_gap: float = 1.6, box_side: str = "room"):
+                 pass_gap: float = 1.6, box_side: str = "room", pass_side: str = "near"):
         for name, value in (("obstacle_margin", obstacle_margin), ("pass_gap", pass_gap)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a number of metres >= 0")
@@ -89,6 +96,9 @@ class ReferenceDriver:
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a share of the grip budget in (0, 1]")
         if box_side not in BOX_SIDES:
             raise ValueError(f"ReferenceDriver: box_side={box_side!r} must be one of {', '.join(map(repr, BOX_SIDES))}")
+        if pass_side not in PASS_SIDES:
+            raise ValueError(f"ReferenceDriver: pass_side={pass_side!r} must be one of "
+                             f"{', '.join(map(repr, PASS_SIDES))}")
         self.box_side = box_side
         self._boxes: list[_Box] = []
         self._sides: dict[int, float] = {}  # box_side="keep": box index -> the target offset chosen
@@ -103,7 +113,7 @@ class ReferenceDriver:
         self._obstacles: list | None = None
         self._friction: float | None = None
         self._idx = None
-        self._traffic = _TrafficPlanner(side_gap=float(pass_gap))
+        self._traffic = _TrafficPlanner(side_gap=float(pass_gap), prefer_left=pass_side == "left")
         self.hazard = False
 
     @property
@@ -351,8 +361,9 @@ class _TrafficPlanner:
     headway = 2.0  # a passing lane must be clear this many seconds of closing speed ahead
     look_ahead = 90.0  # cars this far ahead (m, centre to centre) are followed or passed
 
-    def __init__(self, side_gap: float = 1.6) -> None:
+    def __init__(self, side_gap: float = 1.6, prefer_left: bool = False) -> None:
         self.side_gap = side_gap  # wanted gap between the car's side and the car it passes, m
+        self.prefer_left = prefer_left  # pass on the left where it can, else on the side nearer the car
         self.reset()
 
     def reset(self) -> None:
@@ -388,6 +399,8 @@ class _TrafficPlanner:
                 if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ds[leader] + 30.0):
                     if best is None or abs(cand - d_me) < abs(best - d_me):
                         best = cand
+                    if self.prefer_left:
+                        break  # the left (tried first) is free
             if best is not None:
                 self.passing = leader
                 self.target = best - base

@@ -163,6 +163,39 @@ def test_reference_driver_keeps_to_the_side_of_a_box_the_car_is_on_with_box_side
         drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), box_side="nearest")
 
 
+def _side_passed_car(pass_side, car_offset):
+    """Where the car is across the road (+ left) when alongside a car stopped ``car_offset`` m left
+    of the oval's centreline, 120 m from the start; and the lap's info."""
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0,
+                   traffic=[{"s": 120.0, "offset": car_offset, "behaviour": "stopped"}])
+    driver = drivesim.ReferenceDriver(env, pass_side=pass_side)
+    obs, info = env.reset(seed=0)
+    driver.reset()
+    track = env.unwrapped.track
+    beside = []
+    while True:
+        obs, _, term, trunc, info = env.step(driver(obs))
+        state = env.unwrapped.car_state
+        _, s, lateral = track.project(state["x"], state["y"])
+        if 119.0 < s < 121.0:
+            beside.append(lateral)
+        if info["laps"] >= 1 or term or trunc:
+            return float(np.mean(beside)), info
+
+
+def test_reference_driver_passes_a_car_on_the_left_with_pass_side_left():
+    """``pass_side="near"`` passes a car stopped left of centre on the right, the side nearer the
+    car coming along the centreline; ``"left"`` passes it on the left, where that fits too, and both
+    pass a car right of centre on the left."""
+    runs = {(side, off): _side_passed_car(side, off) for side in ("near", "left") for off in (1.0, -1.0)}
+    for (side, off), (lateral, info) in runs.items():
+        assert info["laps"] == 1 and info["collisions"] == 0, (side, off, info)
+        expected_left = side == "left" or off < 0
+        assert (lateral > off + 2.5) if expected_left else (lateral < off - 2.5), (side, off, lateral)
+    with pytest.raises(ValueError, match="pass_side.*'near', 'left'"):
+        drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), pass_side="right")
+
+
 def test_reference_driver_box_side_keep_chooses_again_each_episode():
     """The sides chosen in one episode do not carry over to the next (its start differs)."""
     env = gym.make("drivesim/Track-v0", track="oval", start_noise=4.0, obstacles=[BOX_RIGHT_OF_CENTRE])
