@@ -24,12 +24,17 @@ from .car import G
 from .polyline import vertex_curvature
 from .tracks import Track
 
-__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "PASS_SIDES", "SIDE_CHOICE_DISTANCE"]
+__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "BOX_LINES", "PASS_SIDES",
+           "SIDE_CHOICE_DISTANCE"]
 
 #: ``ReferenceDriver(box_side=...)``'s choices
 BOX_SIDES = ("room", "keep")
+#: ``ReferenceDriver(box_line=...)``'s choices
+BOX_LINES = ("gap", "margin")
 #: ``ReferenceDriver(pass_side=...)``'s choices
 PASS_SIDES = ("near", "left")
+#: pass_side="left" passes on the right only where that side is this much nearer the car (m across)
+LEFT_BIAS = 1.5
 #: box_side="keep" chooses a box's side this far before it (m along the road): the default
 #: ``ray_range``, where the object list (``observe_objects``) first shows it
 SIDE_CHOICE_DISTANCE = 50.0
@@ -73,11 +78,17 @@ class ReferenceDriver:
             and fitted to both it may drive between them, into the box; its own place it reads exactly.
             bench/RESULTS.md measures what it gains ("Which side of a box") and finds noise is not
             the whole cause ("A tracked object list").
+        box_line: how far across its path moves beside a box in its way. ``"gap"``: to the middle of
+            the gap between the box and the wall (or just its margin from the box, if the gap is narrow).
+            ``"margin"``: just ``obstacle_margin`` from the box, no further. For labels: with "gap", a box
+            a few cm nearer the path than the margin moves the path metres across, and a box a few cm
+            further out not at all, so a student that cannot place it to the cm is fitted to both and
+            swerves half-way; with "margin" the path moves as much as the box comes in.
         pass_side: which side of a car it passes where both sides have room and are clear. ``"near"``:
             the side nearer its own place across the road. ``"left"``: the left (+ offset), as drivers
-            overtake. For labels: behind a car in the middle of the road "near" flips with a few cm of
-            the car's own offset, and a student fitted to both sides drives between them, into the car;
-            "left" depends only on what it sees (the car's offset, the road's width, the other cars).
+            overtake, unless the right is ``LEFT_BIAS`` m nearer. For labels: right behind a car "near"
+            flips with a few cm of its own offset, and a student fitted to both sides drives between
+            them, into the car; "left" flips only where it is 0.75 m right of the car's line.
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
@@ -87,7 +98,8 @@ class ReferenceDriver:
 
     def __init__(self, env, lat_accel: float = 0.75, brake_accel: float = 0.55, max_speed: float = 40.0,
                  lookahead: tuple[float, float, float, float] = (3.0, 0.45, 5.0, 22.0), obstacle_margin: float = 1.5,
-                 pass_gap: float = 1.6, box_side: str = "room", pass_side: str = "near"):
+                 pass_gap: float = 1.6, box_side: str = "room", box_line: str = "gap",
+                 pass_side: str = "near"):
         for name, value in (("obstacle_margin", obstacle_margin), ("pass_gap", pass_gap)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a number of metres >= 0")
@@ -96,10 +108,13 @@ class ReferenceDriver:
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a share of the grip budget in (0, 1]")
         if box_side not in BOX_SIDES:
             raise ValueError(f"ReferenceDriver: box_side={box_side!r} must be one of {', '.join(map(repr, BOX_SIDES))}")
+        if box_line not in BOX_LINES:
+            raise ValueError(f"ReferenceDriver: box_line={box_line!r} must be one of {', '.join(map(repr, BOX_LINES))}")
         if pass_side not in PASS_SIDES:
             raise ValueError(f"ReferenceDriver: pass_side={pass_side!r} must be one of "
                              f"{', '.join(map(repr, PASS_SIDES))}")
         self.box_side = box_side
+        self.box_line = box_line
         self._boxes: list[_Box] = []
         self._sides: dict[int, float] = {}  # box_side="keep": box index -> the target offset chosen
         self._two_sided = 0  # how many of the boxes have room on both sides (box_side="keep" chooses those)
@@ -151,8 +166,11 @@ class ReferenceDriver:
                 continue  # clear of the centreline path
             left_gap = hw - l_hi
             right_gap = l_lo + hw
-            left = max(min(l_hi + left_gap / 2, hw - need), l_hi + need)
-            right = min(max(l_lo - right_gap / 2, -hw + need), l_lo - need)
+            if self.box_line == "margin":
+                left, right = l_hi + need, l_lo - need
+            else:
+                left = max(min(l_hi + left_gap / 2, hw - need), l_hi + need)
+                right = min(max(l_lo - right_gap / 2, -hw + need), l_lo - need)
             both_fit = l_hi + need <= hw - need and l_lo - need >= -hw + need
             self._boxes.append(_Box(s_lo, s_hi, (l_lo + l_hi) / 2, left if left_gap >= right_gap else right, left,
                                     right, both_fit))
@@ -363,7 +381,7 @@ class _TrafficPlanner:
 
     def __init__(self, side_gap: float = 1.6, prefer_left: bool = False) -> None:
         self.side_gap = side_gap  # wanted gap between the car's side and the car it passes, m
-        self.prefer_left = prefer_left  # pass on the left where it can, else on the side nearer the car
+        self.prefer_left = prefer_left  # pass on the left unless the right is LEFT_BIAS m nearer
         self.reset()
 
     def reset(self) -> None:
@@ -397,10 +415,10 @@ class _TrafficPlanner:
             for side in (1.0, -1.0):
                 cand = fleet.offset[leader] + side * (p.width + self.side_gap)
                 if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ds[leader] + 30.0):
-                    if best is None or abs(cand - d_me) < abs(best - d_me):
+                    # the left is tried first; "left" keeps it unless the right is LEFT_BIAS m nearer
+                    bias = LEFT_BIAS if self.prefer_left else 0.0
+                    if best is None or abs(cand - d_me) + bias < abs(best - d_me):
                         best = cand
-                    if self.prefer_left:
-                        break  # the left (tried first) is free
             if best is not None:
                 self.passing = leader
                 self.target = best - base

@@ -86,13 +86,15 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
 
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
-    # the reference driver's margins, box and car sides and pace in its labels (--imitate-margins,
-    # --imitate-box-side, --imitate-pass-side, --imitate-pace; by default as it drives)
+    # the reference driver's margins, box and car sides, line past a box and pace in its labels (--imitate-margins,
+    # --imitate-box-side, --imitate-pass-side, --imitate-box-line, --imitate-pace; by default as it drives)
     expert_kwargs = {} if args.imitate_margins is None else dict(zip(("obstacle_margin", "pass_gap"), args.imitate_margins))
     if args.imitate_pace:
         expert_kwargs.update(zip(("lat_accel", "brake_accel"), args.imitate_pace))
     if args.imitate_box_side:
         expert_kwargs["box_side"] = args.imitate_box_side
+    if args.imitate_box_line:
+        expert_kwargs["box_line"] = args.imitate_box_line
     if args.imitate_pass_side:
         expert_kwargs["pass_side"] = args.imitate_pass_side
     weigh = None
@@ -142,6 +144,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                               **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {}),
                               **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
                               **({"imitation_pass_side": args.imitate_pass_side} if args.imitate_pass_side else {}),
+                              **({"imitation_box_line": args.imitate_box_line} if args.imitate_box_line else {}),
                               **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
                               **({"imitation_hazard_weight": heavy} if heavy is not None else {}),
                               **({"imitation_expert_floor": args.imitate_expert_floor} if args.imitate_expert_floor else {}),

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from drivesim.driver import BOX_SIDES, PASS_SIDES, SIDE_CHOICE_DISTANCE  # imported with drivesim_cli.driving anyway
+from drivesim.driver import BOX_LINES, BOX_SIDES, LEFT_BIAS, PASS_SIDES, SIDE_CHOICE_DISTANCE  # imported with drivesim_cli.driving anyway
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
@@ -116,11 +116,14 @@ def add_train_parser(sub) -> None:
                         f"more room (room, as it drives) or on the side of its centre the car is on "
                         f"{SIDE_CHOICE_DISTANCE:g} m before it (keep): the side of a label a student reads from its own "
                         "place, not from the box's; bench/RESULTS.md, \"Which side of a box\", measures what it gains")
+    p.add_argument("--imitate-box-line", choices=BOX_LINES, default=None,
+                   help="beside a box in its way, the reference driver's labels move the path to the middle of the "
+                        "gap between the box and the wall (gap, as it drives) or just the margin from the box (margin): "
+                        "a path that moves as far as the box comes in, not metres for a box a few cm nearer")
     p.add_argument("--imitate-pass-side", choices=PASS_SIDES, default=None,
                    help="where a car ahead can be passed on either side, the reference driver's labels pass it on "
-                        "the side nearer the car's own place (near, as it drives) or on the left (left, the + side): "
-                        "a side a student reads from what it sees, not from a few cm of its own offset; "
-                        "bench/RESULTS.md, \"Which side of a car\", measures what it gains")
+                        f"the side nearer the car's own place (near, as it drives) or on the left unless the right is "
+                        f"{LEFT_BIAS:g} m nearer (left): a side that does not flip with a few cm of the car's offset")
     p.add_argument("--imitate-keep-rounds", action="store_true",
                    help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
                         "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
@@ -160,12 +163,13 @@ def run_train(args) -> int:
     if args.imitate < 0 or args.imitate_rounds <= 0:
         raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
     if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
-            or args.imitate_margins or args.imitate_box_side or args.imitate_pass_side or args.imitate_pace
+            or args.imitate_margins or args.imitate_box_side or args.imitate_box_line or args.imitate_pass_side
+            or args.imitate_pace
             or args.imitate_clip_aware or args.imitate_hazard_weight is not None or args.imitate_expert_floor is not None) and not args.imitate:
         raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
-                       "--imitate-box-side, --imitate-pass-side, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
+                       "--imitate-box-side, --imitate-box-line, --imitate-pass-side, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
                        "--imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
-    for shaping in ("margins", "box_side", "pass_side", "pace"):
+    for shaping in ("margins", "box_side", "box_line", "pass_side", "pace"):
         if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
             flag = "--imitate-" + shaping.replace("_", "-")
             raise CLIError(f"{flag} shapes the reference driver's labels; --imitate-teacher's labels are "

@@ -184,16 +184,57 @@ def _side_passed_car(pass_side, car_offset):
 
 
 def test_reference_driver_passes_a_car_on_the_left_with_pass_side_left():
-    """``pass_side="near"`` passes a car stopped left of centre on the right, the side nearer the
-    car coming along the centreline; ``"left"`` passes it on the left, where that fits too, and both
-    pass a car right of centre on the left."""
-    runs = {(side, off): _side_passed_car(side, off) for side in ("near", "left") for off in (1.0, -1.0)}
-    for (side, off), (lateral, info) in runs.items():
+    """``pass_side="near"`` passes a car stopped just left of centre on the right, the side nearer
+    the car coming along the centreline; ``"left"`` passes it on the left, and passes on the right
+    only a car so far left that the right is LEFT_BIAS m nearer; both pass a car right of centre
+    on the left."""
+    from drivesim.driver import LEFT_BIAS
+
+    far_left = LEFT_BIAS  # the right's candidate is 2 * far_left nearer than the left's: past the bias
+    cases = {("near", 0.5): "right", ("left", 0.5): "left", ("near", -0.5): "left", ("left", -0.5): "left",
+             ("left", far_left): "right"}
+    for (side, off), expected in cases.items():
+        lateral, info = _side_passed_car(side, off)
         assert info["laps"] == 1 and info["collisions"] == 0, (side, off, info)
-        expected_left = side == "left" or off < 0
-        assert (lateral > off + 2.5) if expected_left else (lateral < off - 2.5), (side, off, lateral)
+        assert (lateral > off + 2.5) if expected == "left" else (lateral < off - 2.5), (side, off, lateral)
     with pytest.raises(ValueError, match="pass_side.*'near', 'left'"):
         drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), pass_side="right")
+
+
+def _line_beside_box(box_line, box_offset):
+    """Where the car is across the road (+ left) when alongside a 1 m box ``box_offset`` m left of
+    the oval's centreline, 40 m from the start; and the lap's info."""
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0,
+                   obstacles=[{"s": 40.0, "offset": box_offset, "length": 1.0, "width": 1.0}])
+    driver = drivesim.ReferenceDriver(env, box_line=box_line)
+    obs, info = env.reset(seed=0)
+    driver.reset()
+    track = env.unwrapped.track
+    beside = []
+    while True:
+        obs, _, term, trunc, info = env.step(driver(obs))
+        state = env.unwrapped.car_state
+        _, s, lateral = track.project(state["x"], state["y"])
+        if 39.5 < s < 40.5:
+            beside.append(lateral)
+        if info["laps"] >= 1 or term or trunc:
+            return float(np.mean(beside)), info
+
+
+def test_reference_driver_box_line_margin_moves_its_path_as_far_as_the_box_comes_in():
+    """A box whose inner edge is 0.6 m inside the path's margin (car half-width + obstacle_margin,
+    2.4 m): "gap" moves the path to the middle of the gap on the far side, "margin" 0.6 m; a box
+    0.1 m further out than that moves neither."""
+    gap, gap_info = _line_beside_box("gap", 2.3)
+    margin, margin_info = _line_beside_box("margin", 2.3)
+    clear_gap, _ = _line_beside_box("gap", 3.0)
+    clear_margin, clear_info = _line_beside_box("margin", 3.0)
+    for info in (gap_info, margin_info, clear_info):
+        assert info["laps"] == 1 and info["collisions"] == 0, info
+    assert gap < -2.0 and -1.0 < margin < -0.3, (gap, margin)
+    assert abs(clear_gap) < 0.3 and abs(clear_margin) < 0.3, (clear_gap, clear_margin)
+    with pytest.raises(ValueError, match="box_line.*'gap', 'margin'"):
+        drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), box_line="middle")
 
 
 def test_reference_driver_box_side_keep_chooses_again_each_episode():
