@@ -38,17 +38,22 @@ def hazard_share(world: dict, episodes: int, first_seed: int) -> tuple[int, int]
     return steps, hazard
 
 
+def read_world(ap: argparse.ArgumentParser, given: str) -> dict:
+    """``--world``'s settings: a JSON table, or a file holding one; a clear parser error otherwise."""
+    text = Path(given).read_text() if Path(given).is_file() else given
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        ap.error(f"--world: not a JSON table or a file holding one ({err})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--world", required=True, help="RandomTrack-v0 settings: a JSON table, or a file holding one")
     ap.add_argument("--episodes", type=int, default=15)
     ap.add_argument("--first-seed", type=int, default=10_000)
     args = ap.parse_args()
-    text = Path(args.world).read_text() if Path(args.world).is_file() else args.world
-    try:
-        world = json.loads(text)
-    except json.JSONDecodeError as err:
-        ap.error(f"--world: not a JSON table or a file holding one ({err})")
+    world = read_world(ap, args.world)
     if args.episodes <= 0:
         ap.error("--episodes must be positive")
     steps, hazard = hazard_share(world, args.episodes, args.first_seed)

@@ -21,6 +21,7 @@ import numpy as np
 
 import drivesim
 from drivesim.evaluation import HELDOUT_SEED_START, heldout_tracks, lap_trials
+from hazard_share import read_world
 from scenarios import Driver
 from scenarios.registry import builtin_names, get_scenario
 from scenarios.runner import run_scenario
@@ -57,11 +58,7 @@ def main() -> None:
     ap.add_argument("--tracks", type=int, default=40)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
-    text = Path(args.world).read_text() if Path(args.world).is_file() else args.world
-    try:
-        world = json.loads(text)
-    except json.JSONDecodeError as err:
-        ap.error(f"--world: not a JSON table or a file holding one ({err})")
+    world = read_world(ap, args.world)
     if args.tracks <= 0:
         ap.error("--tracks must be positive")
     results = {}

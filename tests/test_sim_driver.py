@@ -129,12 +129,12 @@ def test_reference_driver_margins_widen_its_gap_to_a_car_it_passes_and_bad_ones_
 BOX_RIGHT_OF_CENTRE = {"s": 40.0, "offset": -0.3, "length": 1.0, "width": 1.0}
 
 
-def _side_passed(box_side, start_y):
-    """Where the car is across the road (+ left) when alongside a 1 m box just right of the
-    oval's centreline, starting ``start_y`` m to the left of it; and the lap's info."""
-    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0, start=[0.0, start_y, 0.0],
-                   obstacles=[BOX_RIGHT_OF_CENTRE])
-    driver = drivesim.ReferenceDriver(env, box_side=box_side)
+def _lateral_beside(s_beside, driver_kwargs, **env_kwargs):
+    """Where the reference driver (``driver_kwargs``) is across the oval's road (+ left), on average,
+    within 1 m of ``s_beside`` m from the start (beside a box or a car there), with ``env_kwargs``;
+    and the lap's info."""
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0, **env_kwargs)
+    driver = drivesim.ReferenceDriver(env, **driver_kwargs)
     obs, info = env.reset(seed=0)
     driver.reset()
     track = env.unwrapped.track
@@ -143,10 +143,15 @@ def _side_passed(box_side, start_y):
         obs, _, term, trunc, info = env.step(driver(obs))
         state = env.unwrapped.car_state
         _, s, lateral = track.project(state["x"], state["y"])
-        if 39.0 < s < 41.0:
+        if abs(s - s_beside) < 1.0:
             beside.append(lateral)
         if info["laps"] >= 1 or term or trunc:
             return float(np.mean(beside)), info
+
+
+def _side_passed(box_side, start_y):
+    """Beside a 1 m box just right of the oval's centreline, starting ``start_y`` m left of it."""
+    return _lateral_beside(40.0, {"box_side": box_side}, start=[0.0, start_y, 0.0], obstacles=[BOX_RIGHT_OF_CENTRE])
 
 
 def test_reference_driver_keeps_to_the_side_of_a_box_the_car_is_on_with_box_side_keep():
@@ -164,23 +169,9 @@ def test_reference_driver_keeps_to_the_side_of_a_box_the_car_is_on_with_box_side
 
 
 def _side_passed_car(pass_side, car_offset):
-    """Where the car is across the road (+ left) when alongside a car stopped ``car_offset`` m left
-    of the oval's centreline, 120 m from the start; and the lap's info."""
-    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0,
-                   traffic=[{"s": 120.0, "offset": car_offset, "behaviour": "stopped"}])
-    driver = drivesim.ReferenceDriver(env, pass_side=pass_side)
-    obs, info = env.reset(seed=0)
-    driver.reset()
-    track = env.unwrapped.track
-    beside = []
-    while True:
-        obs, _, term, trunc, info = env.step(driver(obs))
-        state = env.unwrapped.car_state
-        _, s, lateral = track.project(state["x"], state["y"])
-        if 119.0 < s < 121.0:
-            beside.append(lateral)
-        if info["laps"] >= 1 or term or trunc:
-            return float(np.mean(beside)), info
+    """Beside a car stopped ``car_offset`` m left of the oval's centreline, 120 m from the start."""
+    return _lateral_beside(120.0, {"pass_side": pass_side},
+                           traffic=[{"s": 120.0, "offset": car_offset, "behaviour": "stopped"}])
 
 
 def test_reference_driver_passes_a_car_on_the_left_with_pass_side_left():
@@ -202,23 +193,9 @@ def test_reference_driver_passes_a_car_on_the_left_with_pass_side_left():
 
 
 def _line_beside_box(box_line, box_offset):
-    """Where the car is across the road (+ left) when alongside a 1 m box ``box_offset`` m left of
-    the oval's centreline, 40 m from the start; and the lap's info."""
-    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0,
-                   obstacles=[{"s": 40.0, "offset": box_offset, "length": 1.0, "width": 1.0}])
-    driver = drivesim.ReferenceDriver(env, box_line=box_line)
-    obs, info = env.reset(seed=0)
-    driver.reset()
-    track = env.unwrapped.track
-    beside = []
-    while True:
-        obs, _, term, trunc, info = env.step(driver(obs))
-        state = env.unwrapped.car_state
-        _, s, lateral = track.project(state["x"], state["y"])
-        if 39.5 < s < 40.5:
-            beside.append(lateral)
-        if info["laps"] >= 1 or term or trunc:
-            return float(np.mean(beside)), info
+    """Beside a 1 m box ``box_offset`` m left of the oval's centreline, 40 m from the start."""
+    return _lateral_beside(40.0, {"box_line": box_line},
+                           obstacles=[{"s": 40.0, "offset": box_offset, "length": 1.0, "width": 1.0}])
 
 
 def test_reference_driver_box_line_margin_moves_its_path_as_far_as_the_box_comes_in():
