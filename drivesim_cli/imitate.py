@@ -148,6 +148,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                               **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
                               **({"imitation_hazard_weight": heavy} if heavy is not None else {}),
                               **({"imitation_expert_floor": args.imitate_expert_floor} if args.imitate_expert_floor else {}),
+                              **({"imitation_epochs": args.imitate_epochs} if args.imitate_epochs else {}),
                               **({"imitation_clip_aware": True} if args.imitate_clip_aware else {})},
                              with_critic=False)  # DAgger fits the actor only
         return state
@@ -180,7 +181,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
             rounds = imitate(agent, envs, expert, ImitationConfig(steps=args.imitate, rounds=args.imitate_rounds,
                                                                   action_weights=args.imitate_weights,
                                                                   clip_aware=args.imitate_clip_aware,
-                                                                  beta_min=args.imitate_expert_floor or 0.0),
+                                                                  beta_min=args.imitate_expert_floor or 0.0,
+                                                                  epochs=args.imitate_epochs or ImitationConfig.epochs),
                              seed=args.seed, report=report, weigh=weigh)
     finally:
         envs.close()

@@ -85,6 +85,8 @@ def add_train_parser(sub) -> None:
                         "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N. "
                         "With --set vectorization=async each sub-env runs, and is labelled, in its own process")
     p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
+    p.add_argument("--imitate-epochs", type=int, default=None, metavar="N",
+                   help="passes of --imitate's fit over the aggregated data after each round (default 4)")
     p.add_argument("--imitate-weights", type=action_weights, default=None, metavar="STEER,THROTTLE",
                    help="weights of the steering and throttle errors in --imitate's fit (default 1,1)")
     p.add_argument("--imitate-clip-aware", action="store_true",
@@ -160,15 +162,16 @@ def run_train(args) -> int:
         return 0
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
-    if args.imitate < 0 or args.imitate_rounds <= 0:
-        raise CLIError("--imitate must be >= 0 (0: off) and --imitate-rounds > 0")
+    if args.imitate < 0 or args.imitate_rounds <= 0 or (args.imitate_epochs is not None and args.imitate_epochs <= 0):
+        raise CLIError("--imitate must be >= 0 (0: off), --imitate-rounds > 0 and --imitate-epochs > 0")
     if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
+            or args.imitate_epochs is not None
             or args.imitate_margins or args.imitate_box_side or args.imitate_box_line or args.imitate_pass_side
             or args.imitate_pace
             or args.imitate_clip_aware or args.imitate_hazard_weight is not None or args.imitate_expert_floor is not None) and not args.imitate:
         raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
                        "--imitate-box-side, --imitate-box-line, --imitate-pass-side, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
-                       "--imitate-keep-rounds apply to --imitate's fit: give --imitate STEPS")
+                       "--imitate-keep-rounds, --imitate-epochs apply to --imitate's fit: give --imitate STEPS")
     for shaping in ("margins", "box_side", "box_line", "pass_side", "pace"):
         if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
             flag = "--imitate-" + shaping.replace("_", "-")

@@ -355,15 +355,17 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     train(tmp_path / "long", 3000, 3, "--imitate-keep-rounds")
     # labels with a wider gap to passed cars, passing boxes on the car's side, fitted clip-aware
     train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep", "--imitate-clip-aware",
-          "--imitate-pass-side", "left", "--imitate-box-line", "margin", "--imitate-pace", "0.8,0.6", "--imitate-hazard-weight", "3", "--imitate-expert-floor", "0.6")
+          "--imitate-pass-side", "left", "--imitate-box-line", "margin", "--imitate-pace", "0.8,0.6",
+          "--imitate-epochs", "6", "--imitate-hazard-weight", "3", "--imitate-expert-floor", "0.6")
     collector = agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]
     assert collector["imitation_margins"] == [1.5, 2.4] and collector["imitation_box_side"] == "keep"
     assert collector["imitation_pass_side"] == "left" and collector["imitation_box_line"] == "margin"
+    assert collector["imitation_epochs"] == 6
     assert collector["imitation_pace"] == [0.8, 0.6] and collector["imitation_hazard_weight"] == 3.0
     assert collector["imitation_clip_aware"] is True and collector["imitation_expert_floor"] == 0.6
     assert (tmp_path / "wide" / "imitation.csv").read_text().splitlines()[2].startswith("1,0.6,")  # round 2: floored
     train(tmp_path / "short", 2000, 2)
-    assert not {"imitation_clip_aware", "imitation_pace", "imitation_pass_side", "imitation_box_line", "imitation_hazard_weight", "imitation_expert_floor"} & set(
+    assert not {"imitation_clip_aware", "imitation_pace", "imitation_pass_side", "imitation_box_line", "imitation_epochs", "imitation_hazard_weight", "imitation_expert_floor"} & set(
         agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"])
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
@@ -378,6 +380,22 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     assert all(torch.equal(round3[k], final[k]) for k in final)
     assert not all(torch.equal(round2[k], round3[k]) for k in final)
     assert agents.load_checkpoint(tmp_path / "long" / "imitation-round2.pt")["counters"]["imitation_steps"] == 2000
+
+
+def test_imitate_epochs_sets_the_passes_of_the_fit(tmp_path, capsys):
+    """--imitate-epochs N: more passes over the same labelled data fit it more closely."""
+    from cli_run import TINY, run
+
+    fit_loss = {}
+    for epochs in ("1", "12"):
+        out = tmp_path / f"e{epochs}"
+        code, _, err = run(capsys, "train", "--env", "drivesim/Track-v0", "--algo", "ppo", "--steps", "64", "--out",
+                           str(out), "--env-kwargs", '{"track": "oval", "max_steps": 300}', "--imitate", "1500",
+                           "--imitate-rounds", "1", "--imitate-epochs", epochs, *TINY)
+        assert code == 0, err
+        fit_loss[epochs] = float((out / "imitation.csv").read_text().splitlines()[1].split(",")[6])
+        assert agents.load_checkpoint(out / "imitation.pt")["collector"]["imitation_epochs"] == int(epochs)
+    assert fit_loss["12"] < 0.8 * fit_loss["1"], fit_loss
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -416,6 +434,8 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
       "--imitate-teacher", "pretrained-robust"], "--imitate-pass-side shapes"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pass-side", "right"], "invalid choice"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-box-line", "margin"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-epochs", "8"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-epochs", "0"], "--imitate-epochs > 0"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-box-line", "margin",
       "--imitate-teacher", "pretrained-robust"], "--imitate-box-line shapes"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-weights", "10,x"], "numbers separated by commas"),
