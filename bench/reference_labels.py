@@ -1,5 +1,5 @@
 """The reference driver with the options that shape its DAgger labels (``--imitate-box-line``,
-``--imitate-pass-side``) against the reference as it drives: does it still pass every builtin
+``--imitate-pass-side``, ``--imitate-pass-line``) against the reference as it drives: does it still pass every builtin
 drivesim scenario it passes, and does it lap a world's validation tracks as cleanly and as fast?
 
     python bench/reference_labels.py --world bench/results/robust_s18/haz_world.json --tracks 40
@@ -31,6 +31,9 @@ VARIANTS = {
     "box_line=margin": {"box_line": "margin"},
     "pass_side=left": {"pass_side": "left"},
     "both": {"box_line": "margin", "pass_side": "left"},
+    "pass_line=tracking": {"pass_line": "tracking"},
+    "both+tracking": {"box_line": "margin", "pass_side": "left", "pass_line": "tracking"},
+    "both+memoryless": {"box_line": "margin", "pass_side": "left", "pass_line": "memoryless"},
 }
 
 
@@ -56,13 +59,20 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--world", required=True, help="RandomTrack-v0 settings: a JSON table, or a file holding one")
     ap.add_argument("--tracks", type=int, default=40)
+    ap.add_argument("--variants", default=",".join(VARIANTS), metavar="NAME,...",
+                    help=f"which to drive (the default always): {', '.join(VARIANTS)}")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
+    chosen = ["default"] + [n for n in args.variants.split(",") if n and n != "default"]
+    unknown = [n for n in chosen if n not in VARIANTS]
+    if unknown:
+        ap.error(f"--variants: no variant {', '.join(map(repr, unknown))}; there are {', '.join(VARIANTS)}")
     world = read_world(ap, args.world)
     if args.tracks <= 0:
         ap.error("--tracks must be positive")
     results = {}
-    for name, kwargs in VARIANTS.items():
+    for name in chosen:
+        kwargs = VARIANTS[name]
         results[name] = {"builtin": builtin_passes(kwargs), "trials": world_trials(kwargs, world, args.tracks)}
         print(f"{name}: done", flush=True)
     clean = {n: [t["completed"] and not t["collisions"] for t in r["trials"]] for n, r in results.items()}

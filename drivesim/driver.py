@@ -25,8 +25,8 @@ from .passing import LEFT_BIAS, TrafficPlanner
 from .polyline import vertex_curvature
 from .tracks import Track
 
-__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "BOX_LINES", "PASS_SIDES", "LEFT_BIAS",
-           "SIDE_CHOICE_DISTANCE"]
+__all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "BOX_LINES", "PASS_SIDES", "PASS_LINES",
+           "LEFT_BIAS", "SIDE_CHOICE_DISTANCE"]
 
 #: ``ReferenceDriver(box_side=...)``'s choices
 BOX_SIDES = ("room", "keep")
@@ -34,6 +34,8 @@ BOX_SIDES = ("room", "keep")
 BOX_LINES = ("gap", "margin")
 #: ``ReferenceDriver(pass_side=...)``'s choices
 PASS_SIDES = ("near", "left")
+#: ``ReferenceDriver(pass_line=...)``'s choices
+PASS_LINES = ("fixed", "tracking", "memoryless")
 #: box_side="keep" chooses a box's side this far before it (m along the road): the default
 #: ``ray_range``, where the object list (``observe_objects``) first shows it
 SIDE_CHOICE_DISTANCE = 50.0
@@ -88,6 +90,15 @@ class ReferenceDriver:
             overtake, unless the right is ``LEFT_BIAS`` m nearer. For labels: right behind a car "near"
             flips with a few cm of its own offset, and a student fitted to both sides drives between
             them, into the car; "left" flips only where it is 0.75 m right of the car's line.
+        pass_line: where it drives beside a car it passes. ``"fixed"``: the line chosen when it decided
+            to pass (the car's place across the road then, and the path's offset there), kept until it
+            has passed. ``"tracking"``: the same gap beside the car wherever the car is now. For labels:
+            with "fixed" the label depends on where the car and the path were when the pass was chosen,
+            which the observation no longer shows; with "tracking" it is a function of the car's place now.
+            ``"memoryless"``: whether to pass as well, at every step from the state alone: a car on the
+            planned path or the car's line, slower than the planned speed there, is passed from 90 m ahead
+            until it is 4 m behind (a student slowed behind a car is labelled to pass it, as the reference
+            at its own speed would).
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
@@ -98,7 +109,7 @@ class ReferenceDriver:
     def __init__(self, env, lat_accel: float = 0.75, brake_accel: float = 0.55, max_speed: float = 40.0,
                  lookahead: tuple[float, float, float, float] = (3.0, 0.45, 5.0, 22.0), obstacle_margin: float = 1.5,
                  pass_gap: float = 1.6, box_side: str = "room", box_line: str = "gap",
-                 pass_side: str = "near"):
+                 pass_side: str = "near", pass_line: str = "fixed"):
         for name, value in (("obstacle_margin", obstacle_margin), ("pass_gap", pass_gap)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a number of metres >= 0")
@@ -112,6 +123,9 @@ class ReferenceDriver:
         if pass_side not in PASS_SIDES:
             raise ValueError(f"ReferenceDriver: pass_side={pass_side!r} must be one of "
                              f"{', '.join(map(repr, PASS_SIDES))}")
+        if pass_line not in PASS_LINES:
+            raise ValueError(f"ReferenceDriver: pass_line={pass_line!r} must be one of "
+                             f"{', '.join(map(repr, PASS_LINES))}")
         self.box_side = box_side
         self.box_line = box_line
         self._boxes: list[_Box] = []
@@ -127,7 +141,8 @@ class ReferenceDriver:
         self._obstacles: list | None = None
         self._friction: float | None = None
         self._idx = None
-        self._traffic = TrafficPlanner(side_gap=float(pass_gap), prefer_left=pass_side == "left")
+        self._traffic = TrafficPlanner(side_gap=float(pass_gap), prefer_left=pass_side == "left",
+                                       pass_line=pass_line)
         self.hazard = False
 
     @property

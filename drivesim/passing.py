@@ -23,16 +23,19 @@ class TrafficPlanner:
     shift_rate = 2.5  # how fast it moves across, m/s
     headway = 2.0  # a passing lane must be clear this many seconds of closing speed ahead
     look_ahead = 90.0  # cars this far ahead (m, centre to centre) are followed or passed
+    ramp_distance = 30.0  # pass_line="memoryless": all the way across once the car is this much nearer than look_ahead
 
-    def __init__(self, side_gap: float = 1.6, prefer_left: bool = False) -> None:
+    def __init__(self, side_gap: float = 1.6, prefer_left: bool = False, pass_line: str = "fixed") -> None:
         self.side_gap = side_gap  # wanted gap between the car's side and the car it passes, m
         self.prefer_left = prefer_left  # pass on the left unless the right is LEFT_BIAS m nearer
+        self.pass_line = pass_line  # ReferenceDriver(pass_line=...): what of the pass is kept from step to step
         self.reset()
 
     def reset(self) -> None:
         self.shift = 0.0
         self.target = 0.0
         self.passing = -1
+        self.side = 0.0  # +1: passing on the left, -1: on the right
         self.reversing = False
 
     def __call__(self, sim, driver, i: int, x: float, y: float, v: float):
@@ -48,28 +51,40 @@ class TrafficPlanner:
         band = p.width + 0.8
         lane = base + self.target
         near = (ds > 0) & (ds < self.look_ahead)
-        in_way = near & ((np.abs(fleet.offset - d_me) < band) | (np.abs(fleet.offset - lane) < band))
-        leader = int(np.flatnonzero(in_way)[np.argmin(ds[in_way])]) if in_way.any() else -1
+        leader = self._leader(fleet, ds, near, d_me, lane, band)
         room = track.half_width - p.width / 2 - 0.7
-        if self.passing >= 0 and ds[self.passing] < -(p.length + 4.0) and self._clear(fleet, ds, base, band, v):
-            self.passing = -1
-            self.target = 0.0  # passed: back to the planned path
-        if leader >= 0 and leader != self.passing and fleet.speed[leader] < v - 1.0 or (
-                leader >= 0 and fleet.speed[leader] < 1.0 and leader != self.passing):
-            best = None
-            for side in (1.0, -1.0):
-                cand = fleet.offset[leader] + side * (p.width + self.side_gap)
-                if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ds[leader] + 30.0):
-                    # the left is tried first; "left" keeps it unless the right is LEFT_BIAS m nearer
-                    bias = LEFT_BIAS if self.prefer_left else 0.0
-                    if best is None or abs(cand - d_me) + bias < abs(best - d_me):
-                        best = cand
-            if best is not None:
-                self.passing = leader
-                self.target = best - base
-        step = self.shift_rate * sim.step_dt
-        dl = self.target - self.shift
-        self.shift = self.target if abs(dl) <= step else self.shift + math.copysign(step, dl)
+        reach = p.width + self.side_gap
+        if self.pass_line == "memoryless":
+            seen = self._seen(sim, x, y)
+            self._pass_from_here(fleet, ds, driver._v[i], base, d_me, reach, room, band, v, p.length, seen)
+            leader = self._leader(fleet, ds, near, d_me, base + self.target, band)  # in this step's lane
+        else:
+            if self.passing >= 0 and ds[self.passing] < -(p.length + 4.0) and self._clear(fleet, ds, base, band, v):
+                self.passing = -1
+                self.target = 0.0  # passed: back to the planned path
+            if leader >= 0 and leader != self.passing and fleet.speed[leader] < v - 1.0 or (
+                    leader >= 0 and fleet.speed[leader] < 1.0 and leader != self.passing):
+                best, best_side = self._choose(fleet, ds, leader, reach, d_me, room, band, v)
+                if best is not None:
+                    self.passing = leader
+                    self.side = best_side
+                    self.target = best - base
+            if self.pass_line == "tracking" and self.passing >= 0:
+                # the side chosen afresh from where the car is now, and the same gap beside it wherever it has
+                # moved: a function of what the car sees now, not of where things were when the pass was chosen
+                # (a student's labels then agree with one another); where no side is clear it keeps the last
+                best, best_side = self._choose(fleet, ds, self.passing, reach, d_me, room, band, v)
+                if best is not None:
+                    self.side = best_side
+                line = float(fleet.offset[self.passing]) + self.side * reach
+                self.target = max(-room, min(room, line)) - base
+        if self.pass_line == "memoryless":  # across by the car's distance ahead, not by the time since it began
+            ramp = (self.look_ahead - float(ds[self.passing])) / self.ramp_distance if self.passing >= 0 else 0.0
+            self.shift = self.target * min(1.0, max(0.0, ramp))
+        else:
+            step = self.shift_rate * sim.step_dt
+            dl = self.target - self.shift
+            self.shift = self.target if abs(dl) <= step else self.shift + math.copysign(step, dl)
         follow = None
         self.reversing = self.reversing and leader >= 0 and leader == self.passing
         clear_side = p.width + 0.3  # centre offsets this far apart: the car being passed is not in the way
@@ -84,6 +99,55 @@ class TrafficPlanner:
                     self.reversing = False
             follow = (gap, v - float(fleet.speed[leader]), float(fleet.speed[leader]), edging_out)
         return self.shift, follow
+
+    @staticmethod
+    def _leader(fleet, ds, near, d_me: float, lane: float, band: float) -> int:
+        """The nearest car ahead in the car's way or in ``lane``'s (-1: none)."""
+        in_way = near & ((np.abs(fleet.offset - d_me) < band) | (np.abs(fleet.offset - lane) < band))
+        return int(np.flatnonzero(in_way)[np.argmin(ds[in_way])]) if in_way.any() else -1
+
+    @staticmethod
+    def _seen(sim, x: float, y: float):
+        """``seen(k)``: whether car ``k`` is in sight of the car at ``(x, y)``, not behind a wall (the
+        object list's rule, ``observe_objects``): a memoryless pass starts only for a car the student sees."""
+        track, fleet, sensor = sim.track, sim.fleet, sim.sensor
+
+        def seen(k: int) -> bool:
+            cx, cy, _ = track.point_at(float(fleet.s[k]), float(fleet.offset[k]))
+            return not sensor.wall_between(x, y, cx, cy)
+        return seen
+
+    def _pass_from_here(self, fleet, ds, v_plan: float, base: float, d_me: float, reach: float, room: float,
+                        band: float, v: float, length: float, seen) -> None:
+        """pass_line="memoryless": the car to pass, its side and the line past it, from this step's
+        state alone. A car is passed while it is on the planned path or the car's own line, from
+        ``look_ahead`` ahead until it is ``length + 4`` m behind, if it is slower than the planned speed
+        here (not the car's own speed, which a student's mistakes set) or stopped, and in sight (not
+        behind a wall: the object list's rule, so that the student sees what the label answers); the
+        nearest of them to the back of that window first, on the side ``_choose`` picks from here."""
+        self.passing, self.target = -1, 0.0
+        window = (ds > -(length + 4.0)) & (ds < self.look_ahead)
+        on_line = (np.abs(fleet.offset - base) < band) | (np.abs(fleet.offset - d_me) < band)
+        slow = (fleet.speed < v_plan - 1.0) | (fleet.speed < 1.0)
+        cars = [k for k in np.flatnonzero(window & on_line & slow) if seen(k)]
+        if cars:
+            car = int(min(cars, key=lambda k: ds[k]))
+            best, side = self._choose(fleet, ds, car, reach, d_me, room, band, v)
+            if best is not None:
+                self.passing, self.side, self.target = car, side, best - base
+
+    def _choose(self, fleet, ds, leader: int, reach: float, d_me: float, room: float, band: float, v: float):
+        """``(line, side)`` past car ``leader``, ``reach`` m (centre to centre) beside it: the line's
+        centre offset, and +1 left or -1 right; (None, None) where neither side has room and is clear."""
+        best = best_side = None
+        for side in (1.0, -1.0):
+            cand = fleet.offset[leader] + side * reach
+            if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ds[leader] + 30.0):
+                # the left is tried first; "left" keeps it unless the right is LEFT_BIAS m nearer
+                bias = LEFT_BIAS if self.prefer_left else 0.0
+                if best is None or abs(cand - d_me) + bias < abs(best - d_me):
+                    best, best_side = cand, side
+        return best, best_side
 
     def _clear(self, fleet, ds, lane: float, band: float, v: float, ahead: float = 25.0) -> bool:
         """No car near ``lane`` from a little behind (more if it is faster) to ``ahead`` m ahead."""

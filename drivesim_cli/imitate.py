@@ -87,7 +87,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
     # the reference driver's margins, box and car sides, line past a box and pace in its labels (--imitate-margins,
-    # --imitate-box-side, --imitate-pass-side, --imitate-box-line, --imitate-pace; by default as it drives)
+    # --imitate-box-side, --imitate-pass-side, --imitate-pass-line, --imitate-box-line, --imitate-pace; by default as it drives)
     expert_kwargs = {} if args.imitate_margins is None else dict(zip(("obstacle_margin", "pass_gap"), args.imitate_margins))
     if args.imitate_pace:
         expert_kwargs.update(zip(("lat_accel", "brake_accel"), args.imitate_pace))
@@ -97,6 +97,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         expert_kwargs["box_line"] = args.imitate_box_line
     if args.imitate_pass_side:
         expert_kwargs["pass_side"] = args.imitate_pass_side
+    if args.imitate_pass_line:
+        expert_kwargs["pass_line"] = args.imitate_pass_line
     weigh = None
     heavy = args.imitate_hazard_weight
 
@@ -144,6 +146,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                               **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {}),
                               **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
                               **({"imitation_pass_side": args.imitate_pass_side} if args.imitate_pass_side else {}),
+                              **({"imitation_pass_line": args.imitate_pass_line} if args.imitate_pass_line else {}),
                               **({"imitation_box_line": args.imitate_box_line} if args.imitate_box_line else {}),
                               **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
                               **({"imitation_hazard_weight": heavy} if heavy is not None else {}),

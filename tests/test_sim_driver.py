@@ -192,6 +192,48 @@ def test_reference_driver_passes_a_car_on_the_left_with_pass_side_left():
         drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), pass_side="right")
 
 
+def _beside_after_handover(pass_line):
+    """A car stopped 0.5 m left of the oval's centreline at s = 120 m. A reference driver with
+    ``pass_side="left"`` drives to s = 90 m (it moves out to pass on the left); the driver under test
+    (``pass_side="near"``, ``pass_line``) labels every state on the way, as a DAgger expert does, and
+    drives from there. Where it is across the road beside the car, and the lap's info."""
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0,
+                   traffic=[{"s": 120.0, "offset": 0.5, "behaviour": "stopped"}])
+    first = drivesim.ReferenceDriver(env, pass_side="left")
+    tested = drivesim.ReferenceDriver(env, pass_side="near", pass_line=pass_line)
+    obs, info = env.reset(seed=0)
+    first.reset()
+    tested.reset()
+    track = env.unwrapped.track
+    beside, s = [], 0.0
+    while True:
+        label = tested(obs)  # chose the right when the car came into view: from the centreline, the nearer side
+        action = first(obs) if s < 90.0 else label
+        obs, _, term, trunc, info = env.step(action)
+        state = env.unwrapped.car_state
+        _, s, lateral = track.project(state["x"], state["y"])
+        if abs(s - 120.0) < 1.0:
+            beside.append(lateral)
+        if info["laps"] >= 1 or term or trunc:
+            return float(np.mean(beside)) if beside else None, info
+
+
+def test_reference_driver_with_pass_line_tracking_chooses_the_side_from_where_the_car_is_now():
+    """Handed a car already out on the left of a stopped car, a driver that chose the right when the
+    car came into view turns back across to the right with ``pass_line="fixed"`` (its label there
+    depends on a past the state does not show); with ``"tracking"`` (and ``"memoryless"``) it passes on
+    the left, the side nearer where the car is now, as a driver that saw only this state would."""
+    fixed, fixed_info = _beside_after_handover("fixed")
+    tracking, tracking_info = _beside_after_handover("tracking")
+    memoryless, memoryless_info = _beside_after_handover("memoryless")
+    for info in (fixed_info, tracking_info, memoryless_info):
+        assert info["laps"] == 1 and info["collisions"] == 0, info
+    assert tracking > 0.5 + 2.5 and memoryless > 0.5 + 2.5, (tracking, memoryless)
+    assert fixed < 0.5 - 2.0, fixed  # back across to the right of the car
+    with pytest.raises(ValueError, match="pass_line.*'fixed', 'tracking', 'memoryless'"):
+        drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), pass_line="now")
+
+
 def _line_beside_box(box_line, box_offset):
     """Beside a 1 m box ``box_offset`` m left of the oval's centreline, 40 m from the start."""
     return _lateral_beside(40.0, {"box_line": box_line},
