@@ -40,7 +40,12 @@ def hazard_share(world: dict, episodes: int, first_seed: int) -> tuple[int, int]
 
 def read_world(ap: argparse.ArgumentParser, given: str) -> dict:
     """``--world``'s settings: a JSON table, or a file holding one; a clear parser error otherwise."""
-    text = Path(given).read_text() if Path(given).is_file() else given
+    if given.lstrip().startswith("{"):  # a table; not a path (a long one is no file name the OS takes)
+        text = given
+    elif Path(given).is_file():
+        text = Path(given).read_text()
+    else:
+        ap.error(f"--world: {given!r} is neither a JSON table nor a file")
     try:
         return json.loads(text)
     except json.JSONDecodeError as err:
