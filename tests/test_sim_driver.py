@@ -234,6 +234,42 @@ def test_reference_driver_with_pass_line_tracking_chooses_the_side_from_where_th
         drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), pass_line="now")
 
 
+def _labels_with_and_without_a_past(pass_line):
+    """Behind and beside a car stopped 0.5 m left of the oval's centreline (the reference drives,
+    ``pass_line``): at every 10th step from s = 40 m to 140 m, its label, and the label of a driver
+    that sees this state first (made and reset there)."""
+    env = gym.make("drivesim/Track-v0", track="oval", start_noise=0.0,
+                   traffic=[{"s": 120.0, "offset": 0.5, "behaviour": "stopped"}])
+    driver = drivesim.ReferenceDriver(env, pass_line=pass_line)
+    obs, _ = env.reset(seed=0)
+    driver.reset()
+    pairs, s, step = [], 0.0, 0
+    while s < 140.0:
+        label = driver(obs)
+        if s > 40.0 and step % 10 == 0:
+            fresh = drivesim.ReferenceDriver(env, pass_line=pass_line)
+            fresh.reset()
+            pairs.append((label, fresh(obs)))
+        obs, _, term, trunc, _ = env.step(label)
+        assert not (term or trunc)
+        state = env.unwrapped.car_state
+        _, s, _ = env.unwrapped.track.project(state["x"], state["y"])
+        step += 1
+    return pairs
+
+
+def test_reference_driver_with_pass_line_memoryless_labels_a_state_alike_whatever_came_before():
+    """``pass_line="memoryless"``: the label of a state is the same from a driver that has driven up
+    to it and from one that sees it first, so DAgger's labels are a function of the state; with
+    ``"fixed"`` the pass begun earlier (and how far across it has moved) is part of the label."""
+    memoryless = _labels_with_and_without_a_past("memoryless")
+    fixed = _labels_with_and_without_a_past("fixed")
+    assert len(memoryless) > 5 and len(fixed) > 5
+    for kept, fresh in memoryless:
+        np.testing.assert_allclose(kept, fresh, atol=1e-6)
+    assert max(abs(float(kept[0] - fresh[0])) for kept, fresh in fixed) > 0.05
+
+
 def _line_beside_box(box_line, box_offset):
     """Beside a 1 m box ``box_offset`` m left of the oval's centreline, 40 m from the start."""
     return _lateral_beside(40.0, {"box_line": box_line},
