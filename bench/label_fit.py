@@ -33,7 +33,7 @@ from torch import nn
 import drivesim  # noqa: F401  (registers the envs)
 from agents import load_policy
 from drivesim.driver import EXPERT_KEY, HAZARD_KEY, ExpertLabels
-from drivesim.objects import KIND_BOX, OBJECT_DIMS
+from drivesim.objects import KIND_BOX, KIND_CAR, OBJECT_DIMS
 from drivesim_cli import CLIError
 from drivesim_cli.checkpoints import resolve_checkpoint
 from hazard_share import read_world
@@ -43,15 +43,16 @@ KINDS = ("passing", "box", "other hazard", "plain")
 
 
 def collect(driver: str, world: dict, reference: dict, episodes: int, first_seed: int, expert_share: float) -> dict:
-    """The labelled states of ``episodes`` episodes: observations, labels, episode seeds, kinds and
-    the reference's planning variables at each."""
+    """The labelled states of ``episodes`` episodes: observations, labels, episode seeds, kinds, the
+    reference's planning variables at each, and whether the object list shows a car."""
     policy = load_policy(resolve_checkpoint(driver))
     env = ExpertLabels(gym.make("drivesim/RandomTrack-v0", **world), **reference)
     cfg = env.unwrapped.config
     end = -1 if cfg.observe_width else None  # the object list is the last reading but the road's width
     start = (end or 0) - cfg.observe_objects * OBJECT_DIMS
     rng = np.random.default_rng(first_seed)
-    rows: dict[str, list] = {k: [] for k in ("obs", "label", "seed", "kind", "shift", "target", "side")}
+    rows: dict[str, list] = {k: [] for k in ("obs", "label", "seed", "kind", "shift", "target", "side",
+                                                 "car_listed")}
     try:
         for seed in range(first_seed, first_seed + episodes):
             obs, info = env.reset(seed=seed)
@@ -61,11 +62,12 @@ def collect(driver: str, world: dict, reference: dict, episodes: int, first_seed
                 passing = planner.passing >= 0
                 listed = obs[start:end].reshape(-1, OBJECT_DIMS)[:, 0] if cfg.observe_objects else np.zeros(0)
                 box_listed = bool(np.any(np.abs(listed - KIND_BOX) < 1e-3))
+                car_listed = bool(np.any(np.abs(listed - KIND_CAR) < 1e-3))
                 kind = ("passing" if passing else "box" if box_listed else "other hazard") if info[HAZARD_KEY] else "plain"
                 label = np.asarray(info[EXPERT_KEY], np.float32)
                 for key, value in (("obs", obs), ("label", label), ("seed", seed), ("kind", kind),
                                    ("shift", planner.shift), ("target", planner.target),
-                                   ("side", planner.side if passing else 0.0)):
+                                   ("side", planner.side if passing else 0.0), ("car_listed", car_listed)):
                     rows[key].append(value)
                 action = label if rng.random() < expert_share else np.asarray(policy(obs), np.float32)
                 obs, _, terminated, truncated, info = env.step(action)
@@ -162,6 +164,10 @@ def main() -> None:
     counts = {k: int(np.sum(held & (data["kind"] == k))) for k in KINDS}
     print(f"{len(data['seed'])} labelled states of {args.episodes} episodes; held out: "
           + ", ".join(f"{k} {n}" for k, n in counts.items()), flush=True)
+    passing = data["kind"] == "passing"
+    seen = float(np.mean(data["car_listed"][passing])) if passing.any() else None
+    if seen is not None:
+        print(f"passing states whose object list shows a car: {seen:.1%} (the rest: the car it passes is out of sight)")
     results = {name: fit(data, name, hidden, args.epochs) for name in names}
     print("\n| extra input | hazard states: steering MSE, slope | passing | box | other hazard | plain |\n"
           "|---|---|---|---|---|---|")
@@ -173,7 +179,8 @@ def main() -> None:
         args.json.write_text(json.dumps({"world": world, "reference": reference, "driver": args.driver,
                                          "episodes": args.episodes, "first_seed": args.first_seed,
                                          "expert_share": args.expert_share, "epochs": args.epochs,
-                                         "hidden": list(hidden), "held_out_states": counts, "fits": results},
+                                         "hidden": list(hidden), "held_out_states": counts,
+                                         "passing_car_listed": seen, "fits": results},
                                         indent=1) + "\n")
 
 

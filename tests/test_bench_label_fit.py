@@ -26,6 +26,7 @@ def test_states_among_slow_cars_are_labelled_with_the_pass_and_its_side_the_same
     assert "passing" in kinds and "plain" in kinds, kinds
     passing = data["kind"] == "passing"
     assert set(np.abs(data["side"][passing])) == {1.0} and not data["side"][~passing].any()
+    assert data["car_listed"][passing].mean() > 0.5  # the car passed is mostly in sight
     assert np.all(np.isin(data["seed"], np.arange(5))) and len(data["obs"]) == len(data["label"]) <= 5 * 200
     result = label_fit.fit(data, "side", (32, 32), epochs=2)
     assert result["hazard"]["states"] == sum(result[k]["states"] for k in ("passing", "box", "other hazard"))
