@@ -124,7 +124,9 @@ class TrafficPlanner:
         ``look_ahead`` ahead until it is ``length + 4`` m behind, if it is slower than the planned speed
         here (not the car's own speed, which a student's mistakes set) or stopped, and in sight (not
         behind a wall: the object list's rule, so that the student sees what the label answers); the
-        nearest of them to the back of that window first, on the side ``_choose`` picks from here."""
+        nearest of them to the back of that window first, on the side ``_choose`` picks from here, or
+        where neither side is clear to 30 m past it, a side clear beside the car, to follow whatever is
+        on ahead in that lane (what a fixed pass begun earlier goes on doing, without its memory)."""
         self.passing, self.target = -1, 0.0
         window = (ds > -(length + 4.0)) & (ds < self.look_ahead)
         on_line = (np.abs(fleet.offset - base) < band) | (np.abs(fleet.offset - d_me) < band)
@@ -133,16 +135,21 @@ class TrafficPlanner:
         if cars:
             car = int(min(cars, key=lambda k: ds[k]))
             best, side = self._choose(fleet, ds, car, reach, d_me, room, band, v)
+            if best is None:  # no side clear far ahead: a side clear beside the car, to follow what is on ahead
+                best, side = self._choose(fleet, ds, car, reach, d_me, room, band, v, ahead=length + 5.0)
             if best is not None:
                 self.passing, self.side, self.target = car, side, best - base
 
-    def _choose(self, fleet, ds, leader: int, reach: float, d_me: float, room: float, band: float, v: float):
+    def _choose(self, fleet, ds, leader: int, reach: float, d_me: float, room: float, band: float, v: float,
+                ahead: float | None = None):
         """``(line, side)`` past car ``leader``, ``reach`` m (centre to centre) beside it: the line's
-        centre offset, and +1 left or -1 right; (None, None) where neither side has room and is clear."""
+        centre offset, and +1 left or -1 right; (None, None) where neither side has room and is clear
+        from a little behind to ``ahead`` m ahead (by default 30 m past the car)."""
         best = best_side = None
+        ahead = ds[leader] + 30.0 if ahead is None else ahead
         for side in (1.0, -1.0):
             cand = fleet.offset[leader] + side * reach
-            if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ds[leader] + 30.0):
+            if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ahead):
                 # the left is tried first; "left" keeps it unless the right is LEFT_BIAS m nearer
                 bias = LEFT_BIAS if self.prefer_left else 0.0
                 if best is None or abs(cand - d_me) + bias < abs(best - d_me):
