@@ -138,8 +138,13 @@ def main() -> None:
     ap.add_argument("--hidden", default="256,256", help="the fitted network's hidden sizes")
     ap.add_argument("--privileged", default=",".join(PRIVILEGED), metavar="NAME,...",
                     help=f"one fit per name, with that planning variable as an extra input: {', '.join(PRIVILEGED)}")
+    ap.add_argument("--data", type=Path, default=None,
+                    help="an .npz of the labelled states: read if it is there (the world and driver options are then "
+                         "its own), else collected and written there, so that several fits share one collection")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads of the fits (their floats depend on it)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
+    torch.set_num_threads(max(1, args.threads))
     world = read_world(ap, args.world)
     try:
         reference = json.loads(args.reference)
@@ -159,10 +164,17 @@ def main() -> None:
         resolve_checkpoint(args.driver)
     except CLIError as err:
         ap.error(str(err))
-    data = collect(args.driver, world, reference, args.episodes, args.first_seed, args.expert_share)
+    if args.data is not None and args.data.is_file():
+        with np.load(args.data) as saved:
+            data = {k: saved[k] for k in saved.files}
+        print(f"labelled states read from {args.data}")
+    else:
+        data = collect(args.driver, world, reference, args.episodes, args.first_seed, args.expert_share)
+        if args.data is not None:
+            np.savez_compressed(args.data, **data)
     held = data["seed"] % 5 == 0
     counts = {k: int(np.sum(held & (data["kind"] == k))) for k in KINDS}
-    print(f"{len(data['seed'])} labelled states of {args.episodes} episodes; held out: "
+    print(f"{len(data['seed'])} labelled states of {len(np.unique(data['seed']))} episodes; held out: "
           + ", ".join(f"{k} {n}" for k, n in counts.items()), flush=True)
     passing = data["kind"] == "passing"
     seen = float(np.mean(data["car_listed"][passing])) if passing.any() else None
