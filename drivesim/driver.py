@@ -96,9 +96,9 @@ class ReferenceDriver:
             with "fixed" the label depends on where the car and the path were when the pass was chosen,
             which the observation no longer shows; with "tracking" it is a function of the car's place now.
             ``"memoryless"``: whether to pass as well, at every step from the state alone: a car on the
-            planned path or the car's line, slower than the planned speed there, is passed from 90 m ahead
-            until it is 4 m behind (a student slowed behind a car is labelled to pass it, as the reference
-            at its own speed would).
+            planned path or the car's line, slower than the planned speed there and in sight, is passed from
+            90 m ahead until it is a car's length and 4 m behind (a student slowed behind a car is labelled
+            to pass it, as the reference at its own speed would).
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
