@@ -22,16 +22,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import torch
-from torch import nn
 
 import drivesim  # noqa: F401  (registers the envs)
 from agents import load_policy
+from agents.policies import mlp
 from drivesim.driver import EXPERT_KEY, HAZARD_KEY, ExpertLabels
 from drivesim.objects import KIND_BOX, KIND_CAR, OBJECT_DIMS
 from drivesim_cli import CLIError
@@ -92,16 +91,7 @@ def fit(data: dict, privileged: str, hidden: tuple[int, ...], epochs: int, seed:
     mean, std = x[train].mean(0), x[train].std(0) + 1e-8
     inputs = torch.from_numpy(np.clip((x - mean) / std, -10, 10).astype(np.float32))
     labels = torch.from_numpy(data["label"].astype(np.float32))
-    layers, last = [], inputs.shape[1]
-    for h in hidden:
-        layers += [nn.Linear(last, h), nn.Tanh()]
-        last = h
-    layers.append(nn.Linear(last, labels.shape[1]))
-    net = nn.Sequential(*layers)
-    linears = [m for m in net if isinstance(m, nn.Linear)]
-    for i, lin in enumerate(linears):
-        nn.init.orthogonal_(lin.weight, 0.01 if i == len(linears) - 1 else math.sqrt(2))
-        nn.init.zeros_(lin.bias)
+    net = mlp(inputs.shape[1], hidden, labels.shape[1], "tanh", ortho_init=True, out_gain=0.01)  # as the actor
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     rows = torch.from_numpy(np.flatnonzero(train))
     generator = torch.Generator().manual_seed(seed)

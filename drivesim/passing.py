@@ -49,16 +49,18 @@ class TrafficPlanner:
         base = driver._offset[i]
         ds = (fleet.s - sim.progress.s + L / 2) % L - L / 2  # centre to centre, + ahead
         band = p.width + 0.8
-        lane = base + self.target
         near = (ds > 0) & (ds < self.look_ahead)
-        leader = self._leader(fleet, ds, near, d_me, lane, band)
         room = track.half_width - p.width / 2 - 0.7
         reach = p.width + self.side_gap
         if self.pass_line == "memoryless":
             seen = self._seen(sim, x, y)
             self._pass_from_here(fleet, ds, driver._v[i], base, d_me, reach, room, band, v, p.length, seen)
             leader = self._leader(fleet, ds, near, d_me, base + self.target, band)  # in this step's lane
+            # across by the car's distance ahead, not by the time since the pass began
+            ramp = (self.look_ahead - float(ds[self.passing])) / self.ramp_distance if self.passing >= 0 else 0.0
+            self.shift = self.target * min(1.0, max(0.0, ramp))
         else:
+            leader = self._leader(fleet, ds, near, d_me, base + self.target, band)  # in the last step's lane
             if self.passing >= 0 and ds[self.passing] < -(p.length + 4.0) and self._clear(fleet, ds, base, band, v):
                 self.passing = -1
                 self.target = 0.0  # passed: back to the planned path
@@ -78,10 +80,6 @@ class TrafficPlanner:
                     self.side = best_side
                 line = float(fleet.offset[self.passing]) + self.side * reach
                 self.target = max(-room, min(room, line)) - base
-        if self.pass_line == "memoryless":  # across by the car's distance ahead, not by the time since it began
-            ramp = (self.look_ahead - float(ds[self.passing])) / self.ramp_distance if self.passing >= 0 else 0.0
-            self.shift = self.target * min(1.0, max(0.0, ramp))
-        else:
             step = self.shift_rate * sim.step_dt
             dl = self.target - self.shift
             self.shift = self.target if abs(dl) <= step else self.shift + math.copysign(step, dl)

@@ -128,8 +128,9 @@ def add_train_parser(sub) -> None:
                         f"{LEFT_BIAS:g} m nearer (left): a side that does not flip with a few cm of the car's offset")
     p.add_argument("--imitate-pass-line", choices=PASS_LINES, default=None,
                    help="beside a car they pass, the reference driver's labels keep the line and side chosen when "
-                        "the pass began (fixed, as it drives) or choose them afresh at every step from where the car "
-                        "is now (tracking): labels that are a function of what the student sees, not of the past")
+                        "the pass began (fixed, as it drives), choose them afresh at every step from where the car "
+                        "is now (tracking), or decide the whole pass from the present state, for cars in sight only "
+                        "(memoryless): labels that are a function of what the student sees, not of the past")
     p.add_argument("--imitate-keep-rounds", action="store_true",
                    help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
                         "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
