@@ -325,6 +325,11 @@ class EnvConfig:
     observe_width: bool = setting(False, Flag(), "add to the observation the road's width as the map gives it: metres "
                                                  "/ 20, clipped to [0, 1] (whether a car ahead can be passed hangs on "
                                                  "decimetres of it, which the rays give only through their noise)")
+    observe_pass_plan: bool = setting(False, Flag(), "add to the observation a planner's advice for the traffic: how "
+                                                     "far across (m / 10, + = left) to move to pass the car ahead, "
+                                                     "from the cars in sight as the reference driver's memoryless "
+                                                     "pass plans it (`PASS_PLAN_DRIVER` in `drivesim.env`); the "
+                                                     "cars' true places, not the noisy object list's")
     object_range: float = setting(0.0, Real(0.0, 1000.0), "how far ahead the object list (`observe_objects`) reaches, "
                                                           "metres (the normalising constant of its gaps), as a radar's "
                                                           "range may exceed the rays'; 0 = `ray_range`")
@@ -419,11 +424,12 @@ class EnvConfig:
 #: the settings of the car's sensors, which shape the observation and change nothing in the world:
 #: a policy trained with them needs them on every env it drives (``drivesim regress``/``eval`` add them)
 OBSERVATION_SETTINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects",
-                        "observe_width", "object_range", "num_rays", "fov", "ray_range", "ray_layout")
+                        "observe_width", "observe_pass_plan", "object_range", "num_rays", "fov", "ray_range", "ray_layout")
 _DEFAULTS = {f.name: f.default for f in fields(EnvConfig) if f.name in OBSERVATION_SETTINGS}
 #: the observation settings that append readings after the rays and the car's own three
 #: (``drive_spaces`` sizes them); the batched fast path and ``parallel_env`` give none of them
-EXTRA_READINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects", "observe_width")
+EXTRA_READINGS = ("ray_hit_info", "observe_motion", "observe_grip", "observe_route", "observe_objects", "observe_width",
+                  "observe_pass_plan")
 
 
 def extra_readings(config: EnvConfig) -> dict[str, Any]:

@@ -285,23 +285,40 @@ class ReferenceDriver:
             return int(np.argmin(d))
         return bi
 
-    # -- acting ------------------------------------------------------------------------
-    def __call__(self, obs=None) -> np.ndarray:
+    def _locate(self) -> tuple[int, float, float]:
+        """The planned path's point nearest the car, and the car's place: ``(i, x, y)``; planned
+        afresh when the track, grip or boxes changed (a new episode)."""
         sim = self._sim
         if sim.track is not self._track or sim.car.friction != self._friction or list(sim.obstacles) != self._obstacles:
             self._plan()
             self._idx = None
-        car = sim.car
-        p = car.p
-        body = car.body
-        x, y = body.position
-        h = body.angle
-        v = car.speed
-        c, s = math.cos(h), math.sin(h)
+        x, y = sim.car.body.position
         i = self._nearest(x, y)
         self._idx = i
         if self.box_side == "keep" and len(self._sides) < self._two_sided:
             self._choose_sides(i, x, y)
+        return i, x, y
+
+    def pass_shift(self) -> float:
+        """How far beside its planned path (m, + = left) the driver would now steer to pass a car:
+        the traffic rule's part of its next action (0 without traffic), advancing the traffic rule
+        as a call does. With ``pass_line="memoryless"`` a function of the state alone, so that an
+        env can show it to a policy (``observe_pass_plan``)."""
+        sim = self._sim
+        i, x, y = self._locate()
+        if getattr(sim, "fleet", None) is None:
+            return 0.0
+        return self._traffic(sim, self, i, x, y, sim.car.speed)[0]
+
+    # -- acting ------------------------------------------------------------------------
+    def __call__(self, obs=None) -> np.ndarray:
+        sim = self._sim
+        i, x, y = self._locate()
+        car = sim.car
+        p = car.p
+        h = car.body.angle
+        v = car.speed
+        c, s = math.cos(h), math.sin(h)
         base, per_s, lo, hi = self.lookahead
         ld = min(max(base + per_s * abs(v), lo), hi)
         # rear axle

@@ -58,6 +58,10 @@ MOTION_SIDE_SPEED = 10.0  # m/s
 GRIP_SCALE = 2.0
 #: ``observe_width``'s scale, metres: the widest generated road (14 m) reads 0.7
 WIDTH_SCALE = 20.0
+#: ``observe_pass_plan``'s scale, metres across
+PASS_SHIFT_SCALE = 10.0
+#: ``observe_pass_plan``'s traffic rule: the reference driver's options whose pass is a function of the state alone
+PASS_PLAN_DRIVER = {"pass_side": "left", "box_line": "margin", "pass_line": "memoryless"}
 
 
 class DriveEnv(gym.Env):
@@ -101,7 +105,10 @@ class DriveEnv(gym.Env):
     cars (:mod:`drivesim.objects`, a perception stack's object list): what it is, the gap along
     the road / ``object_range`` (0: ``ray_range``), its left and right edges from the centreline / half the width, and
     its speed / 50 m/s (an empty slot reads 0, 1, 0, 0, 0);
-    ``observe_width`` then appends 1: the road's width / 20 m, clipped to [0, 1] (a map's lane data).
+    ``observe_width`` then appends 1: the road's width / 20 m, clipped to [0, 1] (a map's lane data);
+    ``observe_pass_plan`` then appends 1: how far across to move to pass the car ahead / 10 m (+ = left),
+    clipped to [-1, 1]: a planner's advice from the cars in sight (``ReferenceDriver.pass_shift`` with
+    ``PASS_PLAN_DRIVER``; 0 without traffic or a car to pass).
 
     ## Reward
 
@@ -175,6 +182,11 @@ class DriveEnv(gym.Env):
         self._sensor_noise, self._sensor_dropout, self._action_delay = cfg.sensor_noise, cfg.sensor_dropout, cfg.action_delay
         self._needs_reset = True
         self._has_reset = False
+        self.pass_plan = None
+        if cfg.observe_pass_plan:
+            from .driver import ReferenceDriver  # the driver reads envs: imported only where one is planned for
+
+            self.pass_plan = ReferenceDriver(self, **PASS_PLAN_DRIVER)
         if not self.random_track:
             self._build_world(resolve_track(cfg))
 
@@ -307,6 +319,8 @@ class DriveEnv(gym.Env):
         self.progress.reset(x, y)
         if self.objects is not None:
             self.objects.reset()
+        if self.pass_plan is not None:
+            self.pass_plan.reset()
         self.time = 0.0
         self.steps = 0
         self.collisions = 0
@@ -442,6 +456,9 @@ class DriveEnv(gym.Env):
                                                              self._sensor_noise, self._sensor_dropout)])
         if cfg.observe_width:
             obs = np.concatenate([obs, np.array([min(self.track.width / WIDTH_SCALE, 1.0)], np.float32)])
+        if self.pass_plan is not None:
+            shift = self.pass_plan.pass_shift() / PASS_SHIFT_SCALE
+            obs = np.concatenate([obs, np.array([max(-1.0, min(1.0, shift))], np.float32)])
         if clearance is None:
             clearance = self._clearance(x, y, ang)
         return obs, clearance
@@ -579,7 +596,8 @@ def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
                          + ([np.zeros(1)] if cfg.observe_grip else [])
                          + ([-np.ones(ROUTE_DIMS)] if cfg.observe_route else [])
                          + ([np.tile(OBJECT_LOW, cfg.observe_objects)] if cfg.observe_objects else [])
-                         + ([np.zeros(1)] if cfg.observe_width else []))
+                         + ([np.zeros(1)] if cfg.observe_width else [])
+                         + ([-np.ones(1)] if cfg.observe_pass_plan else []))
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)

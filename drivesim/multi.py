@@ -29,7 +29,7 @@ put back at once on the freest stretch of the track (same-step autoreset).
 
 Not yet supported here (refused with an error naming the setting): ``render_mode``,
 ``randomize``, ``ray_hit_info``, ``observe_motion``, ``observe_grip``, ``observe_route``,
-``observe_objects``, ``observe_width``.
+``observe_objects``, ``observe_width``, ``observe_pass_plan``.
 """
 
 from __future__ import annotations

@@ -354,3 +354,36 @@ def test_reference_driver_hazard_marks_the_stretches_where_a_box_or_a_car_shapes
         _, _, term, trunc, info = labelled.step(info["expert_action"])
         seen.append(info[HAZARD_KEY])
     assert not seen[0] and any(seen) and all(isinstance(h, bool) for h in seen)
+
+
+def test_observe_pass_plan_reads_the_memoryless_pass_a_reference_with_its_options_steers_for():
+    """``observe_pass_plan``: one reading appended, how far across the memoryless reference (with
+    ``PASS_PLAN_DRIVER``'s options) would move to pass the car ahead / 10 m. It is 0 far behind the
+    stopped car, moves left as the car closes in (the car sits 0.5 m left of the centreline: passing
+    on the left), equals the shift a labelling driver steers for at every step, and changes nothing
+    else in the observation, the reward or the trajectory. Without traffic it reads 0."""
+    from drivesim.env import PASS_PLAN_DRIVER, PASS_SHIFT_SCALE
+
+    kwargs = dict(track="oval", start_noise=0.0, traffic=[{"s": 120.0, "offset": 0.5, "behaviour": "stopped"}])
+    plain = gym.make("drivesim/Track-v0", **kwargs)
+    planned = gym.make("drivesim/Track-v0", observe_pass_plan=True, **kwargs)
+    assert planned.observation_space.shape == (plain.observation_space.shape[0] + 1,)
+    assert planned.observation_space.low[-1] == -1.0
+    labeller = drivesim.ReferenceDriver(planned, **PASS_PLAN_DRIVER)
+    o1, _ = plain.reset(seed=0)
+    o2, _ = planned.reset(seed=0)
+    labeller.reset()
+    readings = []
+    for _ in range(300):
+        action = labeller(o2)
+        assert o2[-1] == pytest.approx(labeller._traffic.shift / PASS_SHIFT_SCALE, abs=1e-6)
+        assert np.array_equal(o1, o2[:-1]) and planned.observation_space.contains(o2)
+        readings.append(float(o2[-1]))
+        (o1, r1, *_), (o2, r2, *_) = plain.step(action), planned.step(action)
+        assert r1 == r2
+    assert readings[0] == 0.0 and max(readings) > 0.2  # to the left of the car, metres across
+    bare = gym.make("drivesim/Track-v0", track="oval", observe_pass_plan=True)
+    obs, _ = bare.reset(seed=0)
+    assert obs[-1] == 0.0 and bare.step(np.array([0.0, 1.0], np.float32))[0][-1] == 0.0
+    with pytest.raises(ValueError, match="observe_pass_plan"):
+        drivesim.parallel_env(num_cars=2, track="oval", observe_pass_plan=True)
