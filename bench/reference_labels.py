@@ -34,6 +34,10 @@ VARIANTS = {
     "pass_line=tracking": {"pass_line": "tracking"},
     "both+tracking": {"box_line": "margin", "pass_side": "left", "pass_line": "tracking"},
     "both+memoryless": {"box_line": "margin", "pass_side": "left", "pass_line": "memoryless"},
+    "car_braking=held": {"car_braking": "held"},
+    "both+memoryless+held": {"box_line": "margin", "pass_side": "left", "pass_line": "memoryless", "car_braking": "held"},
+    "both+memoryless+held+pace": {"box_line": "margin", "pass_side": "left", "pass_line": "memoryless", "car_braking": "held",
+                                  "lat_accel": 0.8, "brake_accel": 0.6},
 }
 
 

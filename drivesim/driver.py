@@ -26,7 +26,7 @@ from .polyline import vertex_curvature
 from .tracks import Track
 
 __all__ = ["ReferenceDriver", "ExpertLabels", "EXPERT_KEY", "BOX_SIDES", "BOX_LINES", "PASS_SIDES", "PASS_LINES",
-           "LEFT_BIAS", "SIDE_CHOICE_DISTANCE"]
+           "CAR_BRAKINGS", "LEFT_BIAS", "SIDE_CHOICE_DISTANCE"]
 
 #: ``ReferenceDriver(box_side=...)``'s choices
 BOX_SIDES = ("room", "keep")
@@ -36,6 +36,8 @@ BOX_LINES = ("gap", "margin")
 PASS_SIDES = ("near", "left")
 #: ``ReferenceDriver(pass_line=...)``'s choices
 PASS_LINES = ("fixed", "tracking", "memoryless")
+#: ``ReferenceDriver(car_braking=...)``'s choices
+CAR_BRAKINGS = ("idm", "held")
 #: box_side="keep" chooses a box's side this far before it (m along the road): the default
 #: ``ray_range``, where the object list (``observe_objects``) first shows it
 SIDE_CHOICE_DISTANCE = 50.0
@@ -99,6 +101,10 @@ class ReferenceDriver:
             planned path or the car's line, slower than the planned speed there and in sight, is passed from
             90 m ahead until it is a car's length and 4 m behind (a student slowed behind a car is labelled
             to pass it, as the reference at its own speed would).
+        car_braking: how hard it brakes for a car it follows. ``"idm"``: as the IDM asks, up to full
+            braking. ``"held"``: no harder than ``brake_accel``'s share of the grip, as for a corner: full
+            braking in a bend unloads the rear tyres and spins the car (bench/RESULTS.md, "A pass the
+            student is told": the memoryless pass of ``traffic-generated-mixed`` slides into the wall).
 
     ``driver(obs) -> np.ndarray`` of shape (2,), float32 (the observation is not used: the
     driver reads the car's state from the env); ``driver.reset()`` forgets the last position.
@@ -109,7 +115,7 @@ class ReferenceDriver:
     def __init__(self, env, lat_accel: float = 0.75, brake_accel: float = 0.55, max_speed: float = 40.0,
                  lookahead: tuple[float, float, float, float] = (3.0, 0.45, 5.0, 22.0), obstacle_margin: float = 1.5,
                  pass_gap: float = 1.6, box_side: str = "room", box_line: str = "gap",
-                 pass_side: str = "near", pass_line: str = "fixed"):
+                 pass_side: str = "near", pass_line: str = "fixed", car_braking: str = "idm"):
         for name, value in (("obstacle_margin", obstacle_margin), ("pass_gap", pass_gap)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ReferenceDriver: {name}={value!r} must be a number of metres >= 0")
@@ -126,6 +132,10 @@ class ReferenceDriver:
         if pass_line not in PASS_LINES:
             raise ValueError(f"ReferenceDriver: pass_line={pass_line!r} must be one of "
                              f"{', '.join(map(repr, PASS_LINES))}")
+        if car_braking not in CAR_BRAKINGS:
+            raise ValueError(f"ReferenceDriver: car_braking={car_braking!r} must be one of "
+                             f"{', '.join(map(repr, CAR_BRAKINGS))}")
+        self.car_braking = car_braking
         self.box_side = box_side
         self.box_line = box_line
         self._boxes: list[_Box] = []
@@ -367,6 +377,8 @@ class ReferenceDriver:
             gap, closing, lead_speed, edging_out = accel
             s0 = 0.8 if edging_out else (10.0 if lead_speed < 2.0 else 3.0)
             a = idm(v, vt, gap, closing, 0.3 if edging_out else 0.9, s0, 3.0, 3.0)
+            if self.car_braking == "held":
+                a = max(a, -self.brake_accel * p.mu * self._friction * G)
             force = a * p.mass
             follow = force / p.max_drive_force if a >= 0 else (force / p.max_brake_force if v > 0.5 else 0.0)
             throttle = max(-1.0, min(throttle, follow))

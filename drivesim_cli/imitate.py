@@ -87,7 +87,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
     # the reference driver's margins, box and car sides, line past a box and pace in its labels (--imitate-margins,
-    # --imitate-box-side, --imitate-pass-side, --imitate-pass-line, --imitate-box-line, --imitate-pace; by default as it drives)
+    # --imitate-box-side, --imitate-pass-side, --imitate-pass-line, --imitate-car-braking, --imitate-box-line, --imitate-pace; by default as it drives)
     expert_kwargs = {} if args.imitate_margins is None else dict(zip(("obstacle_margin", "pass_gap"), args.imitate_margins))
     if args.imitate_pace:
         expert_kwargs.update(zip(("lat_accel", "brake_accel"), args.imitate_pace))
@@ -99,6 +99,8 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         expert_kwargs["pass_side"] = args.imitate_pass_side
     if args.imitate_pass_line:
         expert_kwargs["pass_line"] = args.imitate_pass_line
+    if args.imitate_car_braking:
+        expert_kwargs["car_braking"] = args.imitate_car_braking
     weigh = None
     heavy = args.imitate_hazard_weight
 
@@ -147,6 +149,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                               **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
                               **({"imitation_pass_side": args.imitate_pass_side} if args.imitate_pass_side else {}),
                               **({"imitation_pass_line": args.imitate_pass_line} if args.imitate_pass_line else {}),
+                              **({"imitation_car_braking": args.imitate_car_braking} if args.imitate_car_braking else {}),
                               **({"imitation_box_line": args.imitate_box_line} if args.imitate_box_line else {}),
                               **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
                               **({"imitation_hazard_weight": heavy} if heavy is not None else {}),

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from drivesim.driver import BOX_LINES, BOX_SIDES, LEFT_BIAS, PASS_LINES, PASS_SIDES, SIDE_CHOICE_DISTANCE  # imported with drivesim_cli.driving anyway
+from drivesim.driver import BOX_LINES, BOX_SIDES, CAR_BRAKINGS, LEFT_BIAS, PASS_LINES, PASS_SIDES, SIDE_CHOICE_DISTANCE  # imported with drivesim_cli.driving anyway
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
@@ -131,6 +131,10 @@ def add_train_parser(sub) -> None:
                         "the pass began (fixed, as it drives), choose them afresh at every step from where the car "
                         "is now (tracking), or decide the whole pass from the present state, for cars in sight only "
                         "(memoryless): labels that are a function of what the student sees, not of the past")
+    p.add_argument("--imitate-car-braking", choices=CAR_BRAKINGS, default=None,
+                   help="behind a car they follow, the reference driver's labels brake as hard as the IDM asks (idm, "
+                        "as it drives) or no harder than for a corner (held: the --imitate-pace brake share of the "
+                        "grip), as full braking in a bend spins the car")
     p.add_argument("--imitate-keep-rounds", action="store_true",
                    help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
                         "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
@@ -172,13 +176,13 @@ def run_train(args) -> int:
     if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
             or args.imitate_epochs is not None
             or args.imitate_margins or args.imitate_box_side or args.imitate_box_line or args.imitate_pass_side
-            or args.imitate_pass_line
+            or args.imitate_pass_line or args.imitate_car_braking
             or args.imitate_pace
             or args.imitate_clip_aware or args.imitate_hazard_weight is not None or args.imitate_expert_floor is not None) and not args.imitate:
         raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
-                       "--imitate-box-side, --imitate-box-line, --imitate-pass-side, --imitate-pass-line, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
+                       "--imitate-box-side, --imitate-box-line, --imitate-pass-side, --imitate-pass-line, --imitate-car-braking, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
                        "--imitate-keep-rounds, --imitate-epochs apply to --imitate's fit: give --imitate STEPS")
-    for shaping in ("margins", "box_side", "box_line", "pass_side", "pass_line", "pace"):
+    for shaping in ("margins", "box_side", "box_line", "pass_side", "pass_line", "car_braking", "pace"):
         if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
             flag = "--imitate-" + shaping.replace("_", "-")
             raise CLIError(f"{flag} shapes the reference driver's labels; --imitate-teacher's labels are "

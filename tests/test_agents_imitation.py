@@ -356,17 +356,17 @@ def test_imitate_keep_rounds_writes_each_round_and_a_shorter_budget_is_its_first
     # labels with a wider gap to passed cars, passing boxes on the car's side, fitted clip-aware
     train(tmp_path / "wide", 2000, 2, "--imitate-margins", "1.5,2.4", "--imitate-box-side", "keep", "--imitate-clip-aware",
           "--imitate-pass-side", "left", "--imitate-box-line", "margin", "--imitate-pace", "0.8,0.6",
-          "--imitate-pass-line", "tracking", "--imitate-epochs", "6", "--imitate-hazard-weight", "3", "--imitate-expert-floor", "0.6")
+          "--imitate-pass-line", "tracking", "--imitate-car-braking", "held", "--imitate-epochs", "6", "--imitate-hazard-weight", "3", "--imitate-expert-floor", "0.6")
     collector = agents.load_checkpoint(tmp_path / "wide" / "imitation.pt")["collector"]
     assert collector["imitation_margins"] == [1.5, 2.4] and collector["imitation_box_side"] == "keep"
     assert collector["imitation_pass_side"] == "left" and collector["imitation_box_line"] == "margin"
-    assert collector["imitation_pass_line"] == "tracking"
+    assert collector["imitation_pass_line"] == "tracking" and collector["imitation_car_braking"] == "held"
     assert collector["imitation_epochs"] == 6
     assert collector["imitation_pace"] == [0.8, 0.6] and collector["imitation_hazard_weight"] == 3.0
     assert collector["imitation_clip_aware"] is True and collector["imitation_expert_floor"] == 0.6
     assert (tmp_path / "wide" / "imitation.csv").read_text().splitlines()[2].startswith("1,0.6,")  # round 2: floored
     train(tmp_path / "short", 2000, 2)
-    assert not {"imitation_clip_aware", "imitation_pace", "imitation_pass_side", "imitation_pass_line", "imitation_box_line", "imitation_epochs", "imitation_hazard_weight", "imitation_expert_floor"} & set(
+    assert not {"imitation_clip_aware", "imitation_pace", "imitation_pass_side", "imitation_pass_line", "imitation_car_braking", "imitation_box_line", "imitation_epochs", "imitation_hazard_weight", "imitation_expert_floor"} & set(
         agents.load_checkpoint(tmp_path / "short" / "imitation.pt")["collector"])
     kept = sorted(p.name for p in (tmp_path / "long").glob("imitation-round*.pt"))
     assert kept == ["imitation-round1.pt", "imitation-round2.pt", "imitation-round3.pt"]
@@ -439,6 +439,10 @@ def test_imitate_epochs_sets_the_passes_of_the_fit(tmp_path, capsys):
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pass-line", "tracking",
       "--imitate-teacher", "pretrained-robust"], "--imitate-pass-line shapes"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-pass-line", "now"], "invalid choice"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-car-braking", "held"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-car-braking", "held",
+      "--imitate-teacher", "pretrained-robust"], "--imitate-car-braking shapes"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-car-braking", "hard"], "invalid choice"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-epochs", "8"], "give --imitate STEPS"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-epochs", "0"], "--imitate-epochs > 0"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-box-line", "margin",

@@ -387,3 +387,31 @@ def test_observe_pass_plan_reads_the_memoryless_pass_a_reference_with_its_option
     assert obs[-1] == 0.0 and bare.step(np.array([0.0, 1.0], np.float32))[0][-1] == 0.0
     with pytest.raises(ValueError, match="observe_pass_plan"):
         drivesim.parallel_env(num_cars=2, track="oval", observe_pass_plan=True)
+
+
+def _mixed_lap(car_braking):
+    """The lap's info of the memoryless reference (left side, box margin) on ``traffic-generated-mixed`` seed 0."""
+    from scenarios.registry import get_scenario, make
+
+    env = make(get_scenario("traffic-generated-mixed"))
+    driver = drivesim.ReferenceDriver(env, pass_side="left", box_line="margin", pass_line="memoryless",
+                                      car_braking=car_braking)
+    obs, info = env.reset(seed=0)
+    driver.reset()
+    for _ in range(4000):
+        obs, _, term, trunc, info = env.step(driver(obs))
+        if info["laps"] >= 1 or term or trunc:
+            break
+    return info
+
+
+def test_reference_driver_with_car_braking_held_brakes_for_a_car_no_harder_than_for_a_corner():
+    """``car_braking="held"``: behind a car, the IDM's braking is held to ``brake_accel``'s share of the
+    grip. On ``traffic-generated-mixed`` the memoryless pass drops in behind a slower car in a bend at
+    26 m/s: braking at full there spins the car into the wall; held, it laps without a collision."""
+    idm = _mixed_lap("idm")
+    held = _mixed_lap("held")
+    assert idm["laps"] == 0 and idm["collisions"] >= 1, idm
+    assert held["laps"] == 1 and held["collisions"] == 0, held
+    with pytest.raises(ValueError, match="car_braking.*'idm', 'held'"):
+        drivesim.ReferenceDriver(gym.make("drivesim/Track-v0", track="oval"), car_braking="hard")
