@@ -13,7 +13,8 @@
 # "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run); TEACHER_ARGS only
 # to the first five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep"), TEACHER2_ARGS
 # (default "--imitate-pace 0.8,0.6") only to the second five's; DISTILL_ARGS only to the distillation's (default
-# "--set hidden_sizes=[384,384]", the driver's own network; "" keeps 256x256).
+# "--set hidden_sizes=[384,384]", the driver's own network; "" keeps 256x256). TEACHER_SEEDS (default "0 1 2 3 4")
+# are each set's teacher seeds: fewer for a try.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -22,6 +23,7 @@ export OUT
 export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-10}
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
+TEACHER_SEEDS=${TEACHER_SEEDS:-0 1 2 3 4}
 # the driver's own network is larger than its teachers' (384x384, under 1 MB): it fits their mean more closely
 export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-} TEACHER2_ARGS=${TEACHER2_ARGS---imitate-pace 0.8,0.6}
 export DISTILL_ARGS=${DISTILL_ARGS---set hidden_sizes=[384,384]}
@@ -69,14 +71,14 @@ export -f teacher
 start=$SECONDS
 sets=1
 [[ "$TEACHER2_WORLD" != none ]] && sets="1 2"
-jobs=$(for set in $sets; do printf "$set %s\n" 0 1 2 3 4; done)
+jobs=$(for set in $sets; do printf "$set %s\n" $TEACHER_SEEDS; done)
 if ! printf '%s\n' "$jobs" | xargs -P "$JOBS" -L 1 bash -c 'teacher "$@"' _; then
     echo "train_robust_driver: a teacher failed (above); the distillation needs all of them" >&2
     exit 1
 fi
 # the teachers in a fixed order (the mean's floats depend on it): the first five, then the second five
-teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," 0 1 2 3 4)
-[[ "$TEACHER2_WORLD" != none ]] && teachers+=$(printf "$OUT/teacher2-seed%s/imitation.pt," 0 1 2 3 4)
+teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," $TEACHER_SEEDS)
+[[ "$TEACHER2_WORLD" != none ]] && teachers+=$(printf "$OUT/teacher2-seed%s/imitation.pt," $TEACHER_SEEDS)
 imitate 1 driver "$WORLD" --imitate-teacher "${teachers%,}" $DISTILL_ARGS
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
 echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true, \"observe_objects\": 4, \"object_range\": 90.0, \"observe_width\": true}'" >&2

@@ -42,13 +42,13 @@ def test_the_recipe_distils_ten_teachers_of_two_worlds_into_one_driver_and_keeps
     assert driver["collector"]["imitation_teacher"] == ",".join(map(str, first + second))
     assert "driver/imitation.pt in" in done.stderr
 
-    # TEACHER2_WORLD=none: the five-teacher recipe of the drivers shipped before
-    five = run(tmp_path / "five", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER2_WORLD="none",
-               DISTILL_ARGS="--set hidden_sizes=[32,32]")
-    assert five.returncode == 0, five.stderr
-    assert not (tmp_path / "five" / "teacher2-seed0").exists()
-    assert agents.load_checkpoint(tmp_path / "five" / "driver" / "imitation.pt")["collector"]["imitation_teacher"] == \
-        ",".join(str(tmp_path / "five" / f"teacher-seed{s}" / "imitation.pt") for s in range(5))
+    # TEACHER2_WORLD=none: the first set only (the recipe of the drivers shipped before); TEACHER_SEEDS: its seeds
+    two = run(tmp_path / "two", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER2_WORLD="none", TEACHER_SEEDS="3 1",
+              DISTILL_ARGS="--set hidden_sizes=[32,32]")
+    assert two.returncode == 0, two.stderr
+    assert sorted(p.name for p in (tmp_path / "two").iterdir() if p.is_dir()) == ["driver", "teacher-seed1", "teacher-seed3"]
+    assert agents.load_checkpoint(tmp_path / "two" / "driver" / "imitation.pt")["collector"]["imitation_teacher"] == \
+        ",".join(str(tmp_path / "two" / f"teacher-seed{s}" / "imitation.pt") for s in (3, 1))
 
     again = run(tmp_path / "robust", IMITATE_STEPS="2048", IMITATE_ROUNDS="2")
     assert again.returncode == 2 and "is not empty" in again.stderr
