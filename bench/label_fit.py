@@ -32,6 +32,7 @@ import drivesim  # noqa: F401  (registers the envs)
 from agents import load_policy
 from agents.policies import mlp
 from drivesim.driver import EXPERT_KEY, HAZARD_KEY, ExpertLabels
+from drivesim.env import observation_layout
 from drivesim.objects import KIND_BOX, KIND_CAR, OBJECT_DIMS
 from drivesim_cli import CLIError
 from drivesim_cli.checkpoints import resolve_checkpoint
@@ -47,8 +48,7 @@ def collect(driver: str, world: dict, reference: dict, episodes: int, first_seed
     policy = load_policy(resolve_checkpoint(driver))
     env = ExpertLabels(gym.make("drivesim/RandomTrack-v0", **world), **reference)
     cfg = env.unwrapped.config
-    end = -1 if cfg.observe_width else None  # the object list is the last reading but the road's width
-    start = (end or 0) - cfg.observe_objects * OBJECT_DIMS
+    objects = observation_layout(cfg).get("objects")  # where the object list sits
     rng = np.random.default_rng(first_seed)
     rows: dict[str, list] = {k: [] for k in ("obs", "label", "seed", "kind", "shift", "target", "side",
                                                  "car_listed")}
@@ -59,7 +59,7 @@ def collect(driver: str, world: dict, reference: dict, episodes: int, first_seed
             while not done:
                 planner = env.driver._traffic
                 passing = planner.passing >= 0
-                listed = obs[start:end].reshape(-1, OBJECT_DIMS)[:, 0] if cfg.observe_objects else np.zeros(0)
+                listed = obs[objects].reshape(-1, OBJECT_DIMS)[:, 0] if objects else np.zeros(0)
                 box_listed = bool(np.any(np.abs(listed - KIND_BOX) < 1e-3))
                 car_listed = bool(np.any(np.abs(listed - KIND_CAR) < 1e-3))
                 kind = ("passing" if passing else "box" if box_listed else "other hazard") if info[HAZARD_KEY] else "plain"

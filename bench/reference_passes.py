@@ -30,6 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import drivesim  # noqa: E402,F401  (registers the envs)
 from drivesim.driver import EXPERT_KEY, ExpertLabels  # noqa: E402
+from drivesim.env import observation_layout  # noqa: E402
 from drivesim.objects import KIND_CAR, OBJECT_DIMS  # noqa: E402
 
 SPEED_SCALE = 50.0  # the object list's speeds and the observation's own speed are / 50 m/s
@@ -52,14 +53,14 @@ def count(kwargs: dict, episodes: int) -> dict:
     env = ExpertLabels(gym.make("drivesim/RandomTrack-v0", **kwargs))
     cfg = env.unwrapped.config
     slots, reach = cfg.observe_objects, env.unwrapped.objects.range
-    first = env.observation_space.shape[0] - slots * OBJECT_DIMS - int(cfg.observe_width)  # the list, then the width
+    objects = observation_layout(cfg)["objects"]
     steps = passing = passes = following = 0
     fast = dict.fromkeys(FAST_SPEEDS, 0)
     for episode in tqdm(range(episodes), desc="episodes", leave=False):
         obs, info = env.reset(seed=7000 + episode)
         was_passing = False
         for _ in range(cfg.max_steps):
-            listed = obs[first:first + slots * OBJECT_DIMS].reshape(slots, OBJECT_DIMS)
+            listed = obs[objects].reshape(slots, OBJECT_DIMS)
             own_speed = obs[cfg.num_rays] * SPEED_SCALE  # the speed reading the driver sees
             cars = listed[(listed[:, 0] == KIND_CAR) & (listed[:, 4] > 0.02)]
             gap, closing = cars[:, 1] * reach, own_speed - cars[:, 4] * SPEED_SCALE

@@ -48,7 +48,7 @@ from .world import CONTACT_KINDS, WALL_RADIUS, World, resolve_track, resolve_tra
 #: the low end of one object's readings in the observation space (what it is reads from 0)
 OBJECT_LOW = np.array([0.0] + [-1.0] * (OBJECT_DIMS - 1))
 
-__all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS"]
+__all__ = ["EnvConfig", "DriveEnv", "RandomTrackEnv", "WALL_RADIUS", "observation_layout"]
 
 #: ``observe_motion`` adds this many readings; their scales (a car turns at most ~3 rad/s)
 MOTION_DIMS = 4
@@ -601,6 +601,23 @@ def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+
+def observation_layout(cfg: EnvConfig) -> dict[str, slice]:
+    """Where each block of readings sits in the observation of ``cfg`` (in order; only those it has):
+    ``rays``, ``car`` (speed, steering, heading), ``ray_hit_info``, ``motion``, ``grip``, ``route``,
+    ``objects``, ``width``, ``pass_plan``."""
+    n = cfg.num_rays
+    sizes = [("rays", n), ("car", 3), ("ray_hit_info", 2 * n if cfg.ray_hit_info else 0),
+             ("motion", MOTION_DIMS if cfg.observe_motion else 0), ("grip", int(cfg.observe_grip)),
+             ("route", ROUTE_DIMS if cfg.observe_route else 0), ("objects", cfg.observe_objects * OBJECT_DIMS),
+             ("width", int(cfg.observe_width)), ("pass_plan", int(cfg.observe_pass_plan))]
+    layout, start = {}, 0
+    for name, size in sizes:
+        if size:
+            layout[name] = slice(start, start + size)
+            start += size
+    return layout
 
 
 def car_observation(rays: list[float], speed: float, steer: float, rel_heading: float, p: CarParams) -> np.ndarray:

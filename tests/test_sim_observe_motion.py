@@ -114,3 +114,23 @@ def test_every_setting_that_appends_readings_is_listed_so_the_fast_path_and_para
     env.close()
     with pytest.raises(ValueError, match="observe_grip"):
         drivesim.parallel_env(num_cars=2, track="oval", observe_grip=True)
+
+
+def test_observation_layout_names_where_each_block_of_readings_sits():
+    from drivesim.env import observation_layout
+    from drivesim.objects import OBJECT_DIMS
+
+    kwargs = dict(track="oval", num_rays=16, ray_hit_info=True, observe_motion=True, observe_grip=True,
+                  observe_route=True, observe_objects=3, observe_width=True, observe_pass_plan=True, friction=0.7)
+    env = gym.make("drivesim/Track-v0", **kwargs)
+    obs, info = env.reset(seed=0)
+    layout = observation_layout(env.unwrapped.config)
+    assert list(layout) == ["rays", "car", "ray_hit_info", "motion", "grip", "route", "objects", "width", "pass_plan"]
+    assert layout["pass_plan"].stop == obs.shape[0] and sum(s.stop - s.start for s in layout.values()) == obs.shape[0]
+    assert obs[layout["grip"]][0] == pytest.approx(0.7 / GRIP_SCALE)
+    assert obs[layout["width"]][0] == pytest.approx(env.unwrapped.track.width / WIDTH_SCALE)
+    assert layout["objects"].stop - layout["objects"].start == 3 * OBJECT_DIMS
+    assert np.array_equal(obs[layout["rays"]], np.asarray(env.unwrapped.last_rays, np.float32))
+    plain = observation_layout(gym.make("drivesim/Track-v0", track="oval").unwrapped.config)
+    n = gym.make("drivesim/Track-v0", track="oval").unwrapped.config.num_rays
+    assert plain == {"rays": slice(0, n), "car": slice(n, n + 3)}
