@@ -81,4 +81,7 @@ teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," $TEACHER_SEEDS)
 [[ "$TEACHER2_WORLD" != none ]] && teachers+=$(printf "$OUT/teacher2-seed%s/imitation.pt," $TEACHER_SEEDS)
 imitate 1 driver "$WORLD" --imitate-teacher "${teachers%,}" $DISTILL_ARGS
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
-echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '{\"observe_motion\": true, \"ray_hit_info\": true, \"observe_grip\": true, \"num_rays\": 64, \"observe_route\": true, \"observe_objects\": 4, \"object_range\": 90.0, \"observe_width\": true}'" >&2
+# the driver's readings (WORLD's observation settings), which the judging envs must give it
+readings=$("$(dirname "$DRIVESIM")/python" -c 'import json, sys; from drivesim import observation_settings
+print(json.dumps(observation_settings(json.loads(sys.argv[1]))))' "$WORLD")
+echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '$readings'" >&2

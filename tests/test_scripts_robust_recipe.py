@@ -41,6 +41,7 @@ def test_the_recipe_distils_ten_teachers_of_two_worlds_into_one_driver_and_keeps
     assert driver["counters"]["seed"] == 1 and driver["counters"]["imitation_steps"] == 2048
     assert driver["collector"]["imitation_teacher"] == ",".join(map(str, first + second))
     assert "driver/imitation.pt in" in done.stderr
+    assert '"observe_width": true' in done.stderr and '"num_rays": 64' in done.stderr  # how to judge it: WORLD's readings
 
     # TEACHER2_WORLD=none: the first set only (the recipe of the drivers shipped before); TEACHER_SEEDS: its seeds
     two = run(tmp_path / "two", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER2_WORLD="none", TEACHER_SEEDS="3 1",
