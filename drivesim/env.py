@@ -590,14 +590,15 @@ class ActionError(ValueError):
 
 def drive_spaces(cfg: EnvConfig) -> tuple[spaces.Box, spaces.Box]:
     """The observation and action spaces of a car with ``cfg``'s rays (the tables in :class:`DriveEnv`)."""
-    n = cfg.num_rays
-    low = np.concatenate([np.zeros(n), -np.ones(3)] + ([np.zeros(n), -np.ones(n)] if cfg.ray_hit_info else [])
-                         + ([-np.ones(MOTION_DIMS)] if cfg.observe_motion else [])
-                         + ([np.zeros(1)] if cfg.observe_grip else [])
-                         + ([-np.ones(ROUTE_DIMS)] if cfg.observe_route else [])
-                         + ([np.tile(OBJECT_LOW, cfg.observe_objects)] if cfg.observe_objects else [])
-                         + ([np.zeros(1)] if cfg.observe_width else [])
-                         + ([-np.ones(1)] if cfg.observe_pass_plan else []))
+    layout = observation_layout(cfg)
+    low = -np.ones(max(part.stop for part in layout.values()))
+    for name in ("rays", "grip", "width"):  # these read from 0
+        if name in layout:
+            low[layout[name]] = 0.0
+    if "ray_hit_info" in layout:  # what each ray hit reads from 0, a car's closing speed from -1
+        low[layout["ray_hit_info"].start:layout["ray_hit_info"].start + cfg.num_rays] = 0.0
+    if "objects" in layout:
+        low[layout["objects"]] = np.tile(OBJECT_LOW, cfg.observe_objects)
     low = low.astype(np.float32)
     high = np.ones(len(low), dtype=np.float32)
     return spaces.Box(low, high, dtype=np.float32), spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
