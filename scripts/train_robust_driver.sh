@@ -39,6 +39,10 @@ if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
     exit 2
 fi
 mkdir -p "$OUT"
+# the driver's readings (WORLD's observation settings), which the judging envs must give it: read now, so that a
+# WORLD drivesim cannot read stops the script before hours of training, not after them
+readings=$("$(dirname "$DRIVESIM")/python" -c 'import json, sys; from drivesim import observation_settings
+print(json.dumps(observation_settings(json.loads(sys.argv[1]))))' "$WORLD")
 
 # one DAgger run: imitate SEED NAME WORLD [--imitate-teacher CKPTS]
 imitate() {
@@ -81,7 +85,4 @@ teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," $TEACHER_SEEDS)
 [[ "$TEACHER2_WORLD" != none ]] && teachers+=$(printf "$OUT/teacher2-seed%s/imitation.pt," $TEACHER_SEEDS)
 imitate 1 driver "$WORLD" --imitate-teacher "${teachers%,}" $DISTILL_ARGS
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
-# the driver's readings (WORLD's observation settings), which the judging envs must give it
-readings=$("$(dirname "$DRIVESIM")/python" -c 'import json, sys; from drivesim import observation_settings
-print(json.dumps(observation_settings(json.loads(sys.argv[1]))))' "$WORLD")
 echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '$readings'" >&2
