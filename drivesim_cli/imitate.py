@@ -7,6 +7,7 @@ import argparse
 import math
 from pathlib import Path
 
+from drivesim.driver import BOX_LINES, BOX_SIDES, CAR_BRAKINGS, LEFT_BIAS, PASS_LINES, PASS_SIDES, SIDE_CHOICE_DISTANCE
 from drivesim_cli import CLIError
 from drivesim_cli.checks import make_env
 
@@ -66,6 +67,128 @@ def margins(text: str) -> tuple[float, float]:
 #: the envs whose reference driver --imitate can follow (MultiCar's cars are not single envs)
 IMITABLE = ("drivesim/Track-v0", "drivesim/RandomTrack-v0")
 
+#: the flags that shape the reference driver's labels (--imitate-NAME, recorded as imitation_NAME, in this
+#: order) and the ReferenceDriver keywords each sets; --imitate-teacher's labels take none of them
+LABEL_SHAPING = {
+    "margins": ("obstacle_margin", "pass_gap"),
+    "box_side": ("box_side",),
+    "pass_side": ("pass_side",),
+    "pass_line": ("pass_line",),
+    "car_braking": ("car_braking",),
+    "box_line": ("box_line",),
+    "pace": ("lat_accel", "brake_accel"),
+}
+#: the fit's own flags (--imitate-NAME), recorded after the label-shaping ones where given
+FIT_OPTIONS = ("hazard_weight", "expert_floor", "epochs", "clip_aware")
+#: every --imitate-* flag that means nothing without --imitate (--imitate-rounds has a default)
+NEEDS_IMITATE = ("weights", "clip_aware", "teacher", *LABEL_SHAPING, "hazard_weight", "expert_floor",
+                 "keep_rounds", "epochs")
+
+
+def add_imitation_arguments(p: argparse.ArgumentParser) -> None:
+    """`drivesim train`'s --imitate and its --imitate-* flags."""
+    p.add_argument("--imitate", type=int, default=0, metavar="STEPS",
+                   help="drivesim envs: before RL, fit the actor to the reference driver by DAgger (agents/imitation.py) "
+                        "over STEPS labelled env steps, the reference driver reading the true track, grip and traffic "
+                        "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N. "
+                        "With --set vectorization=async each sub-env runs, and is labelled, in its own process")
+    p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
+    p.add_argument("--imitate-epochs", type=int, default=None, metavar="N",
+                   help="passes of --imitate's fit over the aggregated data after each round (default 4)")
+    p.add_argument("--imitate-weights", type=action_weights, default=None, metavar="STEER,THROTTLE",
+                   help="weights of the steering and throttle errors in --imitate's fit (default 1,1)")
+    p.add_argument("--imitate-clip-aware", action="store_true",
+                   help="--imitate fits the action the env executes: a label at a bound (full throttle, full brake, "
+                        "full lock) is met by any action at or beyond it, as the env clips it (default: plain squared "
+                        "error, which pulls a student's mean in from the bound)")
+    p.add_argument("--imitate-teacher", default=None, metavar="CKPT[,CKPT...]",
+                   help="--imitate's labels are the mean deterministic action of these checkpoints (on the run's own "
+                        "observations, which must be theirs) instead of the reference driver's: several students "
+                        "distilled into one network")
+    p.add_argument("--imitate-margins", type=margins, default=None, metavar="BOX,CAR",
+                   help="the reference driver's labels keep these gaps, metres, from a box it steers round and a car "
+                        "it passes (default 1.5,1.6, as it drives): wider, for a student that cuts them closer")
+    p.add_argument("--imitate-pace", type=pace, default=None, metavar="CORNER,BRAKE",
+                   help="the reference driver's labels use these shares of the grip budget in corners and when braking "
+                        "for one (default 0.75,0.55, as it drives and as lap times are judged): higher, for a student "
+                        "that laps slower than its labels; bench/RESULTS.md, \"A faster pace in the labels\", measures it")
+    p.add_argument("--imitate-hazard-weight", type=hazard_weight, default=None, metavar="W",
+                   help="in --imitate's fit, a state where a box or a car shapes the reference driver's action (it "
+                        "steers round a box, follows, passes or moves back after passing a car) weighs W times a "
+                        "plain one (default 1: all alike); with --imitate-teacher the reference runs beside the "
+                        "teachers only to say where those states are")
+    p.add_argument("--imitate-expert-floor", type=expert_share, default=None, metavar="F",
+                   help="the expert (the reference driver or --imitate-teacher) drives at least this share of every "
+                        "DAgger round's steps (default 0: its share halves each round, 1, 0.5, 0.25, ...), so that the "
+                        "states it drives into stay in the data however many rounds the student drives itself")
+    p.add_argument("--imitate-box-side", choices=BOX_SIDES, default=None,
+                   help="where a box has room on both sides, the reference driver's labels pass it on the side with "
+                        f"more room (room, as it drives) or on the side of its centre the car is on "
+                        f"{SIDE_CHOICE_DISTANCE:g} m before it (keep): the side of a label a student reads from its own "
+                        "place, not from the box's; bench/RESULTS.md, \"Which side of a box\", measures what it gains")
+    p.add_argument("--imitate-box-line", choices=BOX_LINES, default=None,
+                   help="beside a box in its way, the reference driver's labels move the path to the middle of the "
+                        "gap between the box and the wall (gap, as it drives) or just the margin from the box (margin): "
+                        "a path that moves as far as the box comes in, not metres for a box a few cm nearer")
+    p.add_argument("--imitate-pass-side", choices=PASS_SIDES, default=None,
+                   help="where a car ahead can be passed on either side, the reference driver's labels pass it on "
+                        f"the side nearer the car's own place (near, as it drives) or on the left unless the right is "
+                        f"{LEFT_BIAS:g} m nearer (left): a side that does not flip with a few cm of the car's offset")
+    p.add_argument("--imitate-pass-line", choices=PASS_LINES, default=None,
+                   help="beside a car they pass, the reference driver's labels keep the line and side chosen when "
+                        "the pass began (fixed, as it drives), choose them afresh at every step from where the car "
+                        "is now (tracking), or decide the whole pass from the present state, for cars in sight only "
+                        "(memoryless): labels that are a function of what the student sees, not of the past")
+    p.add_argument("--imitate-car-braking", choices=CAR_BRAKINGS, default=None,
+                   help="behind a car they follow, the reference driver's labels brake as hard as the IDM asks (idm, "
+                        "as it drives) or no harder than for a corner (held: the --imitate-pace brake share of the "
+                        "grip), as full braking in a bend spins the car")
+    p.add_argument("--imitate-keep-rounds", action="store_true",
+                   help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
+                        "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
+
+
+def _given(args, name: str) -> bool:
+    value = getattr(args, f"imitate_{name}")
+    return value is not None and value is not False  # 0.0 (--imitate-expert-floor 0) is given
+
+
+def check_imitation_arguments(args) -> None:
+    """CLIError for --imitate flags that contradict each other or the run's env and algorithm."""
+    if args.imitate < 0 or args.imitate_rounds <= 0 or (args.imitate_epochs is not None and args.imitate_epochs <= 0):
+        raise CLIError("--imitate must be >= 0 (0: off), --imitate-rounds > 0 and --imitate-epochs > 0")
+    given = [f"--imitate-{name.replace('_', '-')}" for name in NEEDS_IMITATE if _given(args, name)]
+    if given and not args.imitate:
+        raise CLIError(f"{', '.join(given)} {'applies' if len(given) == 1 else 'apply'} to --imitate's fit: "
+                       "give --imitate STEPS")
+    for name in LABEL_SHAPING:
+        if args.imitate_teacher and _given(args, name):
+            raise CLIError(f"--imitate-{name.replace('_', '-')} shapes the reference driver's labels; "
+                           "--imitate-teacher's labels are checkpoints': give one of them")
+    if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
+        raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
+                       f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")
+
+
+def label_driver_options(args) -> dict:
+    """The ReferenceDriver keywords of the label-shaping flags given (none: labels as it drives)."""
+    options = {}
+    for name, keywords in LABEL_SHAPING.items():
+        if _given(args, name):
+            value = getattr(args, f"imitate_{name}")
+            options.update(zip(keywords, value if len(keywords) > 1 else (value,)))
+    return options
+
+
+def imitation_metadata(args) -> dict:
+    """The checkpoint's record of how its labels were made: the expert, then each flag given."""
+    record = {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver"}
+    for name in (*LABEL_SHAPING, *FIT_OPTIONS):
+        value = getattr(args, f"imitate_{name}")
+        if value:  # a flag not given is not recorded (a given hazard weight is > 0, a floor of 0 the default)
+            record[f"imitation_{name}"] = list(value) if isinstance(value, tuple) else value
+    return record
+
 
 def imitation_state(args, cfg, env_kwargs: dict, start, echo):
     """--imitate: the RunState of a fresh run whose actor (and observation normaliser) DAgger
@@ -86,21 +209,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
 
     seed_everything(args.seed)
     torch.set_num_threads(usable_threads(cfg.torch_threads))  # the fit's floats depend on it, as training's do
-    # the reference driver's margins, box and car sides, line past a box and pace in its labels (--imitate-margins,
-    # --imitate-box-side, --imitate-pass-side, --imitate-pass-line, --imitate-car-braking, --imitate-box-line, --imitate-pace; by default as it drives)
-    expert_kwargs = {} if args.imitate_margins is None else dict(zip(("obstacle_margin", "pass_gap"), args.imitate_margins))
-    if args.imitate_pace:
-        expert_kwargs.update(zip(("lat_accel", "brake_accel"), args.imitate_pace))
-    if args.imitate_box_side:
-        expert_kwargs["box_side"] = args.imitate_box_side
-    if args.imitate_box_line:
-        expert_kwargs["box_line"] = args.imitate_box_line
-    if args.imitate_pass_side:
-        expert_kwargs["pass_side"] = args.imitate_pass_side
-    if args.imitate_pass_line:
-        expert_kwargs["pass_line"] = args.imitate_pass_line
-    if args.imitate_car_braking:
-        expert_kwargs["car_braking"] = args.imitate_car_braking
+    expert_kwargs = label_driver_options(args)  # labels shaped by --imitate-margins, --imitate-pace, ...
     weigh = None
     heavy = args.imitate_hazard_weight
 
@@ -144,18 +253,7 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
                          action_space=act_space, train_seconds=seconds)
         write_run_checkpoint(path, args.algo, args.env, env_kwargs, cfg, agent,
                              {**state.counters(), "imitation_steps": steps},
-                             {"imitation": "dagger", "imitation_teacher": args.imitate_teacher or "reference driver",
-                              **({"imitation_margins": list(args.imitate_margins)} if args.imitate_margins else {}),
-                              **({"imitation_box_side": args.imitate_box_side} if args.imitate_box_side else {}),
-                              **({"imitation_pass_side": args.imitate_pass_side} if args.imitate_pass_side else {}),
-                              **({"imitation_pass_line": args.imitate_pass_line} if args.imitate_pass_line else {}),
-                              **({"imitation_car_braking": args.imitate_car_braking} if args.imitate_car_braking else {}),
-                              **({"imitation_box_line": args.imitate_box_line} if args.imitate_box_line else {}),
-                              **({"imitation_pace": list(args.imitate_pace)} if args.imitate_pace else {}),
-                              **({"imitation_hazard_weight": heavy} if heavy is not None else {}),
-                              **({"imitation_expert_floor": args.imitate_expert_floor} if args.imitate_expert_floor else {}),
-                              **({"imitation_epochs": args.imitate_epochs} if args.imitate_epochs else {}),
-                              **({"imitation_clip_aware": True} if args.imitate_clip_aware else {})},
+                             imitation_metadata(args),
                              with_critic=False)  # DAgger fits the actor only
         return state
 

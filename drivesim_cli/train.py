@@ -7,11 +7,10 @@ import json
 import sys
 from pathlib import Path
 
-from drivesim.driver import BOX_LINES, BOX_SIDES, CAR_BRAKINGS, LEFT_BIAS, PASS_LINES, PASS_SIDES, SIDE_CHOICE_DISTANCE  # imported with drivesim_cli.driving anyway
 from drivesim_cli import CLIError
 from drivesim_cli.checks import check_env, checkpoint_env_id, make_env, register_envs, writable_dir
 from drivesim_cli.driving import add_heldout_randomize_argument, heldout_randomize
-from drivesim_cli.imitate import IMITABLE, action_weights, expert_share, hazard_weight, imitation_state, margins, pace
+from drivesim_cli.imitate import add_imitation_arguments, check_imitation_arguments, imitation_state
 from drivesim_cli.checks import seed as seed_type
 from drivesim_cli.ray_support import add_ray_arguments, check_workers, session
 
@@ -79,65 +78,7 @@ def add_train_parser(sub) -> None:
                         "log lap completion to heldout.csv and TensorBoard, and keep the best checkpoint as best.pt")
     p.add_argument("--eval-every", type=int, default=50_000, metavar="STEPS", help="held-out evaluation period (default 50,000)")
     add_heldout_randomize_argument(p)
-    p.add_argument("--imitate", type=int, default=0, metavar="STEPS",
-                   help="drivesim envs: before RL, fit the actor to the reference driver by DAgger (agents/imitation.py) "
-                        "over STEPS labelled env steps, the reference driver reading the true track, grip and traffic "
-                        "as the policy cannot; the run's log is imitation.csv. Pair it with --set critic_warmup=N. "
-                        "With --set vectorization=async each sub-env runs, and is labelled, in its own process")
-    p.add_argument("--imitate-rounds", type=int, default=10, metavar="N", help="DAgger rounds of --imitate (default 10)")
-    p.add_argument("--imitate-epochs", type=int, default=None, metavar="N",
-                   help="passes of --imitate's fit over the aggregated data after each round (default 4)")
-    p.add_argument("--imitate-weights", type=action_weights, default=None, metavar="STEER,THROTTLE",
-                   help="weights of the steering and throttle errors in --imitate's fit (default 1,1)")
-    p.add_argument("--imitate-clip-aware", action="store_true",
-                   help="--imitate fits the action the env executes: a label at a bound (full throttle, full brake, "
-                        "full lock) is met by any action at or beyond it, as the env clips it (default: plain squared "
-                        "error, which pulls a student's mean in from the bound)")
-    p.add_argument("--imitate-teacher", default=None, metavar="CKPT[,CKPT...]",
-                   help="--imitate's labels are the mean deterministic action of these checkpoints (on the run's own "
-                        "observations, which must be theirs) instead of the reference driver's: several students "
-                        "distilled into one network")
-    p.add_argument("--imitate-margins", type=margins, default=None, metavar="BOX,CAR",
-                   help="the reference driver's labels keep these gaps, metres, from a box it steers round and a car "
-                        "it passes (default 1.5,1.6, as it drives): wider, for a student that cuts them closer")
-    p.add_argument("--imitate-pace", type=pace, default=None, metavar="CORNER,BRAKE",
-                   help="the reference driver's labels use these shares of the grip budget in corners and when braking "
-                        "for one (default 0.75,0.55, as it drives and as lap times are judged): higher, for a student "
-                        "that laps slower than its labels; bench/RESULTS.md, \"A faster pace in the labels\", measures it")
-    p.add_argument("--imitate-hazard-weight", type=hazard_weight, default=None, metavar="W",
-                   help="in --imitate's fit, a state where a box or a car shapes the reference driver's action (it "
-                        "steers round a box, follows, passes or moves back after passing a car) weighs W times a "
-                        "plain one (default 1: all alike); with --imitate-teacher the reference runs beside the "
-                        "teachers only to say where those states are")
-    p.add_argument("--imitate-expert-floor", type=expert_share, default=None, metavar="F",
-                   help="the expert (the reference driver or --imitate-teacher) drives at least this share of every "
-                        "DAgger round's steps (default 0: its share halves each round, 1, 0.5, 0.25, ...), so that the "
-                        "states it drives into stay in the data however many rounds the student drives itself")
-    p.add_argument("--imitate-box-side", choices=BOX_SIDES, default=None,
-                   help="where a box has room on both sides, the reference driver's labels pass it on the side with "
-                        f"more room (room, as it drives) or on the side of its centre the car is on "
-                        f"{SIDE_CHOICE_DISTANCE:g} m before it (keep): the side of a label a student reads from its own "
-                        "place, not from the box's; bench/RESULTS.md, \"Which side of a box\", measures what it gains")
-    p.add_argument("--imitate-box-line", choices=BOX_LINES, default=None,
-                   help="beside a box in its way, the reference driver's labels move the path to the middle of the "
-                        "gap between the box and the wall (gap, as it drives) or just the margin from the box (margin): "
-                        "a path that moves as far as the box comes in, not metres for a box a few cm nearer")
-    p.add_argument("--imitate-pass-side", choices=PASS_SIDES, default=None,
-                   help="where a car ahead can be passed on either side, the reference driver's labels pass it on "
-                        f"the side nearer the car's own place (near, as it drives) or on the left unless the right is "
-                        f"{LEFT_BIAS:g} m nearer (left): a side that does not flip with a few cm of the car's offset")
-    p.add_argument("--imitate-pass-line", choices=PASS_LINES, default=None,
-                   help="beside a car they pass, the reference driver's labels keep the line and side chosen when "
-                        "the pass began (fixed, as it drives), choose them afresh at every step from where the car "
-                        "is now (tracking), or decide the whole pass from the present state, for cars in sight only "
-                        "(memoryless): labels that are a function of what the student sees, not of the past")
-    p.add_argument("--imitate-car-braking", choices=CAR_BRAKINGS, default=None,
-                   help="behind a car they follow, the reference driver's labels brake as hard as the IDM asks (idm, "
-                        "as it drives) or no harder than for a corner (held: the --imitate-pace brake share of the "
-                        "grip), as full braking in a bend spins the car")
-    p.add_argument("--imitate-keep-rounds", action="store_true",
-                   help="also write each DAgger round's student as imitation-round<K>.pt: rounds 1-K of a run are "
-                        "those of a K-round run of the same steps per round, so one run gives the whole budget curve")
+    add_imitation_arguments(p)
     add_ray_arguments(p, workers_help=TRAIN_WORKERS_HELP)
     p.set_defaults(func=run_train)
 
@@ -171,25 +112,7 @@ def run_train(args) -> int:
         return 0
     if (args.steps is not None and args.steps <= 0) or (args.episodes is not None and args.episodes <= 0):
         raise CLIError("the budget (--steps or --episodes) must be positive")
-    if args.imitate < 0 or args.imitate_rounds <= 0 or (args.imitate_epochs is not None and args.imitate_epochs <= 0):
-        raise CLIError("--imitate must be >= 0 (0: off), --imitate-rounds > 0 and --imitate-epochs > 0")
-    if (args.imitate_weights is not None or args.imitate_teacher or args.imitate_keep_rounds
-            or args.imitate_epochs is not None
-            or args.imitate_margins or args.imitate_box_side or args.imitate_box_line or args.imitate_pass_side
-            or args.imitate_pass_line or args.imitate_car_braking
-            or args.imitate_pace
-            or args.imitate_clip_aware or args.imitate_hazard_weight is not None or args.imitate_expert_floor is not None) and not args.imitate:
-        raise CLIError("--imitate-weights, --imitate-clip-aware, --imitate-teacher, --imitate-margins, "
-                       "--imitate-box-side, --imitate-box-line, --imitate-pass-side, --imitate-pass-line, --imitate-car-braking, --imitate-pace, --imitate-hazard-weight, --imitate-expert-floor and "
-                       "--imitate-keep-rounds, --imitate-epochs apply to --imitate's fit: give --imitate STEPS")
-    for shaping in ("margins", "box_side", "box_line", "pass_side", "pass_line", "car_braking", "pace"):
-        if args.imitate_teacher and getattr(args, f"imitate_{shaping}"):
-            flag = "--imitate-" + shaping.replace("_", "-")
-            raise CLIError(f"{flag} shapes the reference driver's labels; --imitate-teacher's labels are "
-                           "checkpoints': give one of them")
-    if args.imitate and (not args.env.startswith(IMITABLE) or args.algo not in ("hybrid", "ppo")):
-        raise CLIError(f"--imitate needs a single-car drivesim env ({', '.join(IMITABLE)}), whose reference driver "
-                       f"is the expert, and a rollout algorithm (hybrid or ppo); got --env {args.env} --algo {args.algo}")
+    check_imitation_arguments(args)
     check_workers(args, cap=cfg.num_envs, what="env workers")
     _check_out_dir(Path(args.out), args.overwrite)
     print(f"drivesim train: {args.algo} on {args.env}, seed {args.seed}, config from {source}", file=sys.stderr)

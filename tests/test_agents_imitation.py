@@ -444,6 +444,8 @@ def test_imitate_epochs_sets_the_passes_of_the_fit(tmp_path, capsys):
       "--imitate-teacher", "pretrained-robust"], "--imitate-car-braking shapes"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-car-braking", "hard"], "invalid choice"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate-epochs", "8"], "give --imitate STEPS"),
+    (["--env", "drivesim/RandomTrack-v0", "--imitate-pace", "0.8,0.6", "--imitate-epochs", "8"],
+     "--imitate-pace, --imitate-epochs apply to --imitate's fit"),  # it names the flags given, only those
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-epochs", "0"], "--imitate-epochs > 0"),
     (["--env", "drivesim/RandomTrack-v0", "--imitate", "100", "--imitate-box-line", "margin",
       "--imitate-teacher", "pretrained-robust"], "--imitate-box-line shapes"),
