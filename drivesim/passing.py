@@ -5,6 +5,7 @@ and speed planning so that each reads on its own."""
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -12,6 +13,20 @@ __all__ = ["TrafficPlanner", "LEFT_BIAS"]
 
 #: pass_side="left" passes on the right only where that side is this much nearer the car (m across)
 LEFT_BIAS = 1.5
+
+
+class _Scene(NamedTuple):
+    """One step's traffic as the planner weighs it, from the car's place on the road."""
+
+    fleet: object  # drivesim.fleet.Fleet: the other cars' s, offset and speed
+    ds: np.ndarray  # each car's distance ahead, centre to centre (m, + ahead)
+    d_me: float  # the car's own offset from the centre line, m
+    base: float  # the planned path's offset here, m
+    band: float  # a car this near a lane (centre to centre, across) is in it, m
+    reach: float  # centre to centre beside a car being passed, m
+    room: float  # the largest offset a line may have, m
+    v: float  # the car's speed, m/s
+    length: float  # the car's length, m
 
 
 class TrafficPlanner:
@@ -48,25 +63,23 @@ class TrafficPlanner:
         d_me = (x - cx) * nx + (y - cy) * ny
         base = driver._offset[i]
         ds = (fleet.s - sim.progress.s + L / 2) % L - L / 2  # centre to centre, + ahead
-        band = p.width + 0.8
+        scene = _Scene(fleet, ds, d_me, base, band=p.width + 0.8, reach=p.width + self.side_gap,
+                       room=track.half_width - p.width / 2 - 0.7, v=v, length=p.length)
         near = (ds > 0) & (ds < self.look_ahead)
-        room = track.half_width - p.width / 2 - 0.7
-        reach = p.width + self.side_gap
         if self.pass_line == "memoryless":
-            seen = self._seen(sim, x, y)
-            self._pass_from_here(fleet, ds, driver._v[i], base, d_me, reach, room, band, v, p.length, seen)
-            leader = self._leader(fleet, ds, near, d_me, base + self.target, band)  # in this step's lane
+            self._pass_from_here(scene, driver._v[i], self._seen(sim, x, y))
+            leader = self._leader(scene, near, base + self.target)  # in this step's lane
             # across by the car's distance ahead, not by the time since the pass began
             ramp = (self.look_ahead - float(ds[self.passing])) / self.ramp_distance if self.passing >= 0 else 0.0
             self.shift = self.target * min(1.0, max(0.0, ramp))
         else:
-            leader = self._leader(fleet, ds, near, d_me, base + self.target, band)  # in the last step's lane
-            if self.passing >= 0 and ds[self.passing] < -(p.length + 4.0) and self._clear(fleet, ds, base, band, v):
+            leader = self._leader(scene, near, base + self.target)  # in the last step's lane
+            if self.passing >= 0 and ds[self.passing] < -(p.length + 4.0) and self._clear(scene, base):
                 self.passing = -1
                 self.target = 0.0  # passed: back to the planned path
             if leader >= 0 and leader != self.passing and fleet.speed[leader] < v - 1.0 or (
                     leader >= 0 and fleet.speed[leader] < 1.0 and leader != self.passing):
-                best, best_side = self._choose(fleet, ds, leader, reach, d_me, room, band, v)
+                best, best_side = self._choose(scene, leader)
                 if best is not None:
                     self.passing = leader
                     self.side = best_side
@@ -75,11 +88,11 @@ class TrafficPlanner:
                 # the side chosen afresh from where the car is now, and the same gap beside it wherever it has
                 # moved: a function of what the car sees now, not of where things were when the pass was chosen
                 # (a student's labels then agree with one another); where no side is clear it keeps the last
-                best, best_side = self._choose(fleet, ds, self.passing, reach, d_me, room, band, v)
+                best, best_side = self._choose(scene, self.passing)
                 if best is not None:
                     self.side = best_side
-                line = float(fleet.offset[self.passing]) + self.side * reach
-                self.target = max(-room, min(room, line)) - base
+                line = float(fleet.offset[self.passing]) + self.side * scene.reach
+                self.target = max(-scene.room, min(scene.room, line)) - base
             step = self.shift_rate * sim.step_dt
             dl = self.target - self.shift
             self.shift = self.target if abs(dl) <= step else self.shift + math.copysign(step, dl)
@@ -99,10 +112,11 @@ class TrafficPlanner:
         return self.shift, follow
 
     @staticmethod
-    def _leader(fleet, ds, near, d_me: float, lane: float, band: float) -> int:
+    def _leader(scene: _Scene, near, lane: float) -> int:
         """The nearest car ahead in the car's way or in ``lane``'s (-1: none)."""
-        in_way = near & ((np.abs(fleet.offset - d_me) < band) | (np.abs(fleet.offset - lane) < band))
-        return int(np.flatnonzero(in_way)[np.argmin(ds[in_way])]) if in_way.any() else -1
+        offset, band = scene.fleet.offset, scene.band
+        in_way = near & ((np.abs(offset - scene.d_me) < band) | (np.abs(offset - lane) < band))
+        return int(np.flatnonzero(in_way)[np.argmin(scene.ds[in_way])]) if in_way.any() else -1
 
     @staticmethod
     def _seen(sim, x: float, y: float):
@@ -115,8 +129,7 @@ class TrafficPlanner:
             return not sensor.wall_between(x, y, cx, cy)
         return seen
 
-    def _pass_from_here(self, fleet, ds, v_plan: float, base: float, d_me: float, reach: float, room: float,
-                        band: float, v: float, length: float, seen) -> None:
+    def _pass_from_here(self, scene: _Scene, v_plan: float, seen) -> None:
         """pass_line="memoryless": the car to pass, its side and the line past it, from this step's
         state alone. A car is passed while it is on the planned path or the car's own line, from
         ``look_ahead`` ahead until it is ``length + 4`` m behind, if it is slower than the planned speed
@@ -126,35 +139,37 @@ class TrafficPlanner:
         where neither side is clear to 30 m past it, a side clear beside the car, to follow whatever is
         on ahead in that lane (what a fixed pass begun earlier goes on doing, without its memory)."""
         self.passing, self.target = -1, 0.0
-        window = (ds > -(length + 4.0)) & (ds < self.look_ahead)
-        on_line = (np.abs(fleet.offset - base) < band) | (np.abs(fleet.offset - d_me) < band)
+        fleet, ds = scene.fleet, scene.ds
+        window = (ds > -(scene.length + 4.0)) & (ds < self.look_ahead)
+        on_line = (np.abs(fleet.offset - scene.base) < scene.band) | (np.abs(fleet.offset - scene.d_me) < scene.band)
         slow = (fleet.speed < v_plan - 1.0) | (fleet.speed < 1.0)
         cars = [k for k in np.flatnonzero(window & on_line & slow) if seen(k)]
         if cars:
             car = int(min(cars, key=lambda k: ds[k]))
-            best, side = self._choose(fleet, ds, car, reach, d_me, room, band, v)
+            best, side = self._choose(scene, car)
             if best is None:  # no side clear far ahead: a side clear beside the car, to follow what is on ahead
-                best, side = self._choose(fleet, ds, car, reach, d_me, room, band, v, ahead=length + 5.0)
+                best, side = self._choose(scene, car, ahead=scene.length + 5.0)
             if best is not None:
-                self.passing, self.side, self.target = car, side, best - base
+                self.passing, self.side, self.target = car, side, best - scene.base
 
-    def _choose(self, fleet, ds, leader: int, reach: float, d_me: float, room: float, band: float, v: float,
-                ahead: float | None = None):
+    def _choose(self, scene: _Scene, leader: int, ahead: float | None = None):
         """``(line, side)`` past car ``leader``, ``reach`` m (centre to centre) beside it: the line's
         centre offset, and +1 left or -1 right; (None, None) where neither side has room and is clear
         from a little behind to ``ahead`` m ahead (by default 30 m past the car)."""
         best = best_side = None
-        ahead = ds[leader] + 30.0 if ahead is None else ahead
+        ahead = scene.ds[leader] + 30.0 if ahead is None else ahead
         for side in (1.0, -1.0):
-            cand = fleet.offset[leader] + side * reach
-            if abs(cand) <= room and self._clear(fleet, ds, cand, band, v, ahead=ahead):
+            cand = scene.fleet.offset[leader] + side * scene.reach
+            if abs(cand) <= scene.room and self._clear(scene, cand, ahead=ahead):
                 # the left is tried first; "left" keeps it unless the right is LEFT_BIAS m nearer
                 bias = LEFT_BIAS if self.prefer_left else 0.0
-                if best is None or abs(cand - d_me) + bias < abs(best - d_me):
+                if best is None or abs(cand - scene.d_me) + bias < abs(best - scene.d_me):
                     best, best_side = cand, side
         return best, best_side
 
-    def _clear(self, fleet, ds, lane: float, band: float, v: float, ahead: float = 25.0) -> bool:
+    @staticmethod
+    def _clear(scene: _Scene, lane: float, ahead: float = 25.0) -> bool:
         """No car near ``lane`` from a little behind (more if it is faster) to ``ahead`` m ahead."""
-        behind = -8.0 - 3.0 * np.maximum(0.0, fleet.speed - v)
-        return not ((np.abs(fleet.offset - lane) < band) & (ds > behind) & (ds < ahead)).any()
+        fleet, ds = scene.fleet, scene.ds
+        behind = -8.0 - 3.0 * np.maximum(0.0, fleet.speed - scene.v)
+        return not ((np.abs(fleet.offset - lane) < scene.band) & (ds > behind) & (ds < ahead)).any()
