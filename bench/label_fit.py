@@ -57,7 +57,7 @@ def collect(driver: str, world: dict, reference: dict, episodes: int, first_seed
             obs, info = env.reset(seed=seed)
             done = False
             while not done:
-                planner = env.driver._traffic
+                planner = env.driver.traffic
                 passing = planner.passing >= 0
                 listed = obs[objects].reshape(-1, OBJECT_DIMS)[:, 0] if objects else np.zeros(0)
                 box_listed = bool(np.any(np.abs(listed - KIND_BOX) < 1e-3))

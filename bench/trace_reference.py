@@ -30,8 +30,8 @@ def trace(scenario: str, reference: dict, seed: int, every: int, max_steps: int 
         _, s, lateral = track.project(car["x"], car["y"])
         ended = terminated or truncated or info["laps"] >= 1
         if step % every == 0 or ended:
-            planner, fleet = driver._traffic, sim.fleet
-            seen = planner._seen(sim, car["x"], car["y"])
+            planner, fleet = driver.traffic, sim.fleet
+            seen = planner.in_sight(sim, car["x"], car["y"])
             cars = []
             for k in range(fleet.n):
                 gap = float((fleet.s[k] - s + track.length / 2) % track.length - track.length / 2)

@@ -159,6 +159,12 @@ class ReferenceDriver:
     def _sim(self):
         return self.env.unwrapped
 
+    @property
+    def traffic(self) -> TrafficPlanner:
+        """Its traffic rules' state: the car it is passing (``passing``, -1: none), on which ``side``, the
+        ``target`` and present ``shift`` across (what bench tools trace and label by)."""
+        return self._traffic
+
     def reset(self) -> None:
         self._idx = None
         self._traffic.reset()

@@ -67,7 +67,7 @@ class TrafficPlanner:
                        room=track.half_width - p.width / 2 - 0.7, v=v, length=p.length)
         near = (ds > 0) & (ds < self.look_ahead)
         if self.pass_line == "memoryless":
-            self._pass_from_here(scene, driver._v[i], self._seen(sim, x, y))
+            self._pass_from_here(scene, driver._v[i], self.in_sight(sim, x, y))
             leader = self._leader(scene, near, base + self.target)  # in this step's lane
             # across by the car's distance ahead, not by the time since the pass began
             ramp = (self.look_ahead - float(ds[self.passing])) / self.ramp_distance if self.passing >= 0 else 0.0
@@ -119,7 +119,7 @@ class TrafficPlanner:
         return int(np.flatnonzero(in_way)[np.argmin(scene.ds[in_way])]) if in_way.any() else -1
 
     @staticmethod
-    def _seen(sim, x: float, y: float):
+    def in_sight(sim, x: float, y: float):
         """``seen(k)``: whether car ``k`` is in sight of the car at ``(x, y)``, not behind a wall (the
         object list's rule, ``observe_objects``): a memoryless pass starts only for a car the student sees."""
         track, fleet, sensor = sim.track, sim.fleet, sim.sensor
