@@ -164,8 +164,8 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
             print(f"  {label:18s} {path}")
     print("this recipe trains on plain generated tracks; how such a driver fares on wet roads, with noisy sensors, "
           "obstacles and traffic, and the robust driver for that world (--checkpoint pretrained-robust) with its "
-          "recipe (ten 20-25-minute imitations of the reference driver, distilled into one network: about two and a "
-          "half hours on 2 cores): drivesim_cli/pretrained/README.md")
+          "recipe (ten 13-20-minute imitations of the reference driver, distilled into one network: 1 h 44 min on "
+          "2 cores): drivesim_cli/pretrained/README.md")
     return outputs
 
 

@@ -1,18 +1,20 @@
 #!/usr/bin/env bash
 # The recipe of the shipped `pretrained-robust` driver (drivesim_cli/pretrained/README.md), as one command:
 #
-#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; about two and a half hours on 2 cores
+#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; 1 h 44 min on 2 cores
 #
 # 1. ten DAgger students of the reference driver, JOBS at a time (default 2: one a core): five (teacher-seed0-4)
-#    in TEACHER_WORLD with its usual labels, and five (teacher2-seed0-4) in TEACHER2_WORLD (default: WORLD) with
-#    labels 2 % faster than the reference that lap times are judged against (TEACHER2_ARGS);
+#    in TEACHER_WORLD (more traffic, more of it stopped, slalom boxes) and five (teacher2-seed0-4) in TEACHER2_WORLD
+#    (default: WORLD), both with labels 2 % faster than the reference that lap times are judged against, passing a
+#    car on the left as decided from the present state, and braking behind one no harder than for a corner
+#    (TEACHER_ARGS, TEACHER2_ARGS); every run reads the reference's planned move past the car ahead (observe_pass_plan);
 # 2. one student of the ten's mean action (--imitate-teacher, seed 1) in WORLD: OUT/driver/imitation.pt is the driver.
-# TEACHER2_WORLD=none keeps to the first five (the recipe of the robust drivers shipped before 2026-12-24's last).
+# TEACHER2_WORLD=none keeps to the first five.
 # Each run's log is OUT/<run>.log. IMITATE_STEPS and IMITATE_ROUNDS (default 1000000 and 10) shrink it
 # for a try; the shipped driver is the default's. TRAIN_ARGS are added to every run (e.g.
 # "--imitate-keep-rounds": each round's student, the recipe's budget curve in one run); TEACHER_ARGS only
-# to the first five teachers' (the reference driver's labels: e.g. "--imitate-box-side keep"), TEACHER2_ARGS
-# (default "--imitate-pace 0.8,0.6") only to the second five's; DISTILL_ARGS only to the distillation's (default
+# to the first five teachers' (the reference driver's labels: default LABELS below), TEACHER2_ARGS (default LABELS
+# too) only to the second five's; DISTILL_ARGS only to the distillation's (default
 # "--set hidden_sizes=[384,384]", the driver's own network; "" keeps 256x256). TEACHER_SEEDS (default "0 1 2 3 4")
 # are each set's teacher seeds: fewer for a try.
 set -euo pipefail
@@ -24,14 +26,19 @@ export IMITATE_STEPS=${IMITATE_STEPS:-1000000} IMITATE_ROUNDS=${IMITATE_ROUNDS:-
 export DRIVESIM=${DRIVESIM:-.venv/bin/drivesim}
 JOBS=${JOBS:-2}
 TEACHER_SEEDS=${TEACHER_SEEDS:-0 1 2 3 4}
+# the labels of both sets: the faster pace, the left side and the memoryless pass, the IDM's braking held to a corner's
+# ("" for either: the reference driver's labels as it drives)
+LABELS="--imitate-pace 0.8,0.6 --imitate-pass-side left --imitate-pass-line memoryless --imitate-car-braking held"
+export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS-$LABELS} TEACHER2_ARGS=${TEACHER2_ARGS-$LABELS}
 # the driver's own network is larger than its teachers' (384x384, under 1 MB): it fits their mean more closely
-export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS:-} TEACHER2_ARGS=${TEACHER2_ARGS---imitate-pace 0.8,0.6}
 export DISTILL_ARGS=${DISTILL_ARGS---set hidden_sizes=[384,384]}
 # WORLD (the --env-kwargs of the distillation, and of the second five teachers) may be given to try another world:
-# TEACHER_WORLD's with roads up to 1.4x as wide, boxes clustered in one stretch half the time, and fast circuits
-export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}, "obstacle_cluster": 0.5, "width_scale": [0.6, 1.4]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 6, "switchback": 2, "fast": 1}, "object_range": 90.0, "observe_width": true}'}
-# the first five teachers' world: the generated tracks at their own widths, a car broken down in its lane now and then
-export TEACHER_WORLD=${TEACHER_WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "object_range": 90.0, "observe_width": true, "track_generator": {"random": 3, "switchback": 1}}'}
+# randomize="full" on tracks 0.6-1.2x as long and 0.6-1.4x as wide, boxes clustered in one stretch half the time, a
+# car broken down in its lane half the time, switchbacks and fast circuits among the tracks
+export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}, "obstacle_cluster": 0.5, "width_scale": [0.6, 1.4]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 6, "switchback": 2, "fast": 1}, "object_range": 90.0, "observe_width": true, "observe_pass_plan": true}'}
+# the first five teachers' world: WORLD's, with where the hazards are more often: 2-5 cars at 6-16 m/s, a car broken
+# down in its lane 8 times in 10, a slalom of boxes 3 times in 10
+export TEACHER_WORLD=${TEACHER_WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.8, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 3}, "obstacle_cluster": 0.5, "width_scale": [0.6, 1.4], "obstacle_slalom": 0.3, "traffic": [2, 5], "traffic_speed": [6, 16]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 6, "switchback": 2, "fast": 1}, "object_range": 90.0, "observe_width": true, "observe_pass_plan": true}'}
 export TEACHER2_WORLD=${TEACHER2_WORLD:-$WORLD}
 
 if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then

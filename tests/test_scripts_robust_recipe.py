@@ -24,16 +24,19 @@ def test_the_recipe_distils_ten_teachers_of_two_worlds_into_one_driver_and_keeps
     first = [tmp_path / "robust" / f"teacher-seed{s}" / "imitation.pt" for s in range(5)]
     second = [tmp_path / "robust" / f"teacher2-seed{s}" / "imitation.pt" for s in range(5)]
     assert [agents.load_checkpoint(t)["counters"]["seed"] for t in first + second] == [0, 1, 2, 3, 4] * 2
-    # TEACHER_ARGS shape the first five's labels only, TEACHER2_ARGS (a faster pace) the second five's
+    # TEACHER_ARGS shape the first five's labels only (here instead of the default LABELS), TEACHER2_ARGS the second five's
     assert all(agents.load_checkpoint(t)["collector"]["imitation_box_side"] == "keep" for t in first)
     assert not any("imitation_pace" in agents.load_checkpoint(t)["collector"] for t in first)
     assert all(agents.load_checkpoint(t)["collector"]["imitation_pace"] == [0.8, 0.6] for t in second)
     assert not any("imitation_box_side" in agents.load_checkpoint(t)["collector"] for t in second)
-    # the first five train in TEACHER_WORLD, the second five and the driver in WORLD (fast circuits among its tracks)
-    assert all(agents.load_checkpoint(t)["env_kwargs"]["track_generator"] == {"random": 3, "switchback": 1} for t in first)
+    # the first five train in TEACHER_WORLD (slalom boxes among its hazards), the second five and the driver in WORLD
+    assert all(agents.load_checkpoint(t)["env_kwargs"]["randomize"]["obstacle_slalom"] == 0.3 for t in first)
     driver = agents.load_checkpoint(tmp_path / "robust" / "driver" / "imitation.pt")
     assert all(agents.load_checkpoint(t)["env_kwargs"] == driver["env_kwargs"] for t in second)
-    assert driver["env_kwargs"]["track_generator"] == {"random": 6, "switchback": 2, "fast": 1}
+    assert "obstacle_slalom" not in driver["env_kwargs"]["randomize"] and driver["env_kwargs"]["observe_pass_plan"]
+    # both sets' labels are LABELS by default: the second five's memoryless, held-braking passes
+    assert all(agents.load_checkpoint(t)["collector"]["imitation_pass_line"] == "memoryless" for t in second)
+    assert all(agents.load_checkpoint(t)["collector"]["imitation_car_braking"] == "held" for t in second)
     assert not {"imitation_box_side", "imitation_pace"} & set(driver["collector"])
     # DISTILL_ARGS shape the driver's run only: its own network, the teachers' left as the recipe's
     assert driver["config"]["hidden_sizes"] == [32, 32]
@@ -41,7 +44,7 @@ def test_the_recipe_distils_ten_teachers_of_two_worlds_into_one_driver_and_keeps
     assert driver["counters"]["seed"] == 1 and driver["counters"]["imitation_steps"] == 2048
     assert driver["collector"]["imitation_teacher"] == ",".join(map(str, first + second))
     assert "driver/imitation.pt in" in done.stderr
-    assert '"observe_width": true' in done.stderr and '"num_rays": 64' in done.stderr  # how to judge it: WORLD's readings
+    assert '"observe_pass_plan": true' in done.stderr and '"num_rays": 64' in done.stderr  # how to judge it: WORLD's readings
 
     # TEACHER2_WORLD=none: the first set only (the recipe of the drivers shipped before); TEACHER_SEEDS: its seeds
     two = run(tmp_path / "two", IMITATE_STEPS="2048", IMITATE_ROUNDS="2", TEACHER2_WORLD="none", TEACHER_SEEDS="3 1",
