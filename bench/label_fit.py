@@ -120,7 +120,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--world", required=True, help="RandomTrack-v0 settings: a JSON table, or a file holding one")
     ap.add_argument("--reference", default="{}", help="ReferenceDriver keywords of the labels, a JSON table")
-    ap.add_argument("--driver", default="pretrained-robust", help="the checkpoint that drives the states")
+    ap.add_argument("--driver", default="pretrained", help="the checkpoint that drives the states")
     ap.add_argument("--expert-share", type=float, default=0.3, help="the reference drives this share of the steps")
     ap.add_argument("--episodes", type=int, default=140)
     ap.add_argument("--first-seed", type=int, default=20_000)

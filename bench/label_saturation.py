@@ -3,7 +3,7 @@
 up), and every step is labelled by the reference driver and, with ``--teachers``, by the mean
 deterministic action of those checkpoints (the labels of a distillation).
 
-    .venv/bin/python bench/label_saturation.py --checkpoint pretrained-robust --tracks 6 \\
+    .venv/bin/python bench/label_saturation.py --checkpoint pretrained --tracks 6 \\
         --teachers runs/robust/teacher-seed0/imitation.pt,runs/robust/teacher-seed1/imitation.pt
 
 The reference driver goes full throttle on about half of a plain lap. A student fitted by squared

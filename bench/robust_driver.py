@@ -9,7 +9,7 @@ the reference driver on 100 plain and 100 randomised held-out test tracks, by co
 Every driver drives one lap trial per test track (generator seeds 2,000,000 and up, never
 trained on nor used to pick a checkpoint), episode seed 0, so every driver meets the same
 ``randomize=`` draws on each track (:mod:`drivesim.randomize`). The plain world is
-``--env-kwargs`` (default: the default settings); the randomised world adds
+``--env-kwargs`` (default: the hybrid checkpoint's readings); the randomised world adds
 ``randomize=--randomize`` (default ``"full"``). The reference driver's trials are
 ``bench/randomized_reference.py``'s. ``--generator switchback`` judges on switchback circuits
 (:mod:`drivesim.switchback`, hairpins in a row) instead of the star-shaped test tracks, and
@@ -46,7 +46,7 @@ from drivesim.tracks import GENERATORS  # noqa: E402
 
 class CheckpointDriver:
     """A driver factory (picklable, for worker processes): the deterministic policy of an
-    ``agents`` checkpoint (a file, a run directory or a shipped name such as ``pretrained-robust``),
+    ``agents`` checkpoint (a file, a run directory or a shipped name such as ``pretrained``),
     checked against the env. Several, comma-separated, drive as one: the mean of their
     deterministic actions (``agents.MeanPolicy``, the ensemble ``drivesim train --imitate-teacher`` distils)."""
 
@@ -73,6 +73,15 @@ class CheckpointDriver:
         for name, policy in zip(split_checkpoints(self.checkpoint, "--checkpoint"), self._members):
             _check_readings(name, policy.env_kwargs, env)
         return agents.MeanPolicy.of(self._members)
+
+
+def checkpoint_readings(path: Path) -> dict[str, Any]:
+    """The observation settings a checkpoint was trained with (``drivesim.observation_settings``): the readings an
+    env must give it; an ensemble's members share them (``CheckpointDriver`` checks)."""
+    import agents
+    from drivesim import observation_settings
+
+    return observation_settings(agents.load_policy(path).env_kwargs)
 
 
 def _check_readings(checkpoint: str, trained_with: dict[str, Any], env) -> None:
@@ -161,17 +170,19 @@ def targets(results: dict[str, dict[str, Any]]) -> list[tuple[str, bool]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", default="pretrained", help="the hybrid driver: checkpoint, run directory or a shipped name "
-                                                                "('pretrained', 'pretrained-robust'); several, comma-separated, "
+                                                                "('pretrained', 'pretrained-plain'); several, comma-separated, "
                                                                 "drive as one: their mean action")
     ap.add_argument("--sb3", metavar="MODEL.zip", help="also judge this SB3 PPO model")
     ap.add_argument("--sb3-vecnormalize", metavar="FILE.pkl", help="the SB3 model's VecNormalize statistics")
     ap.add_argument("--train-sb3", type=int, metavar="STEPS", help="first train SB3 PPO for STEPS env steps, then judge it")
-    ap.add_argument("--sb3-env-kwargs", default="{}", help="JSON: RandomTrack-v0 settings for --train-sb3 (the hybrid's)")
+    ap.add_argument("--sb3-env-kwargs", default=None,
+                    help="JSON: RandomTrack-v0 settings for --train-sb3 (default: --env-kwargs', the hybrid's readings)")
     ap.add_argument("--sb3-seed", type=int, default=0)
     ap.add_argument("--sb3-out", type=Path, default=Path("runs/sb3-robust"), help="where --train-sb3 saves the model")
     ap.add_argument("--tracks", type=int, default=100)
     ap.add_argument("--randomize", default="full", help="the randomised world: a preset name or a JSON table")
-    ap.add_argument("--env-kwargs", default="{}", help="JSON: settings of both worlds (e.g. the observation's)")
+    ap.add_argument("--env-kwargs", default=None, help="JSON: settings of both worlds (default: the hybrid checkpoint's "
+                                                        "readings, its observation settings; '{}': the env's defaults)")
     ap.add_argument("--generator", default="random", choices=GENERATORS,
                     help="which generator's test tracks: 'random' (star-shaped, the targets'), 'switchback' or 'fast'")
     ap.add_argument("--track-set", choices=("test", "validation"), default="test",
@@ -182,17 +193,18 @@ def main() -> None:
     args = ap.parse_args()
     if args.sb3 and args.train_sb3:
         ap.error("give --sb3 or --train-sb3, not both")
-    base = json.loads(args.env_kwargs)
     spec = parse_randomize(args.randomize)
     drivers: dict[str, Any] = {"hybrid": CheckpointDriver(args.checkpoint)}
     from drivesim_cli import CLIError
 
     try:  # a bad --checkpoint fails now, not after --train-sb3's hour
-        drivers["hybrid"].paths()
+        paths = drivers["hybrid"].paths()
     except CLIError as err:
         ap.error(str(err))
+    base = json.loads(args.env_kwargs) if args.env_kwargs is not None else checkpoint_readings(paths[0])
     if args.train_sb3:
-        drivers["sb3-ppo"] = train_sb3(args.train_sb3, args.sb3_seed, json.loads(args.sb3_env_kwargs), args.sb3_out)
+        sb3_world = json.loads(args.sb3_env_kwargs) if args.sb3_env_kwargs is not None else base
+        drivers["sb3-ppo"] = train_sb3(args.train_sb3, args.sb3_seed, sb3_world, args.sb3_out)
     elif args.sb3:
         drivers["sb3-ppo"] = SB3Driver(args.sb3, args.sb3_vecnormalize)
     first = TEST_SEED_START if args.track_set == "test" else HELDOUT_SEED_START

@@ -3,7 +3,7 @@ that what is learnt here does not tune on the test tracks), what each failed lap
 what state, and the driver's error against the reference driver's action, per action and by
 situation (a box ahead, a car near, a clear road), on the states the driver itself reaches.
 
-    .venv/bin/python bench/robust_failures.py --checkpoint pretrained-robust --tracks 100 \
+    .venv/bin/python bench/robust_failures.py --checkpoint pretrained --tracks 100 \
         --env-kwargs '{"observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "object_range": 90.0, "observe_width": true}' \
         [--workers 2] [--json bench/results/robust_objects/shipped_failures.json]
 
@@ -94,7 +94,7 @@ def trial(job: tuple) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", default="pretrained-robust")
+    ap.add_argument("--checkpoint", default="pretrained")
     ap.add_argument("--tracks", type=int, default=100)
     ap.add_argument("--track-set", choices=("validation", "test"), default="validation")
     ap.add_argument("--randomize", default="full", help="a preset name or a JSON table")

@@ -1,6 +1,8 @@
-"""Checkpoint names the CLI understands beside paths: ``pretrained`` is the hybrid driver
-shipped with the package, ``pretrained-robust`` the one for the randomised world (both made by
-the commands in ``drivesim_cli/pretrained/README.md``)."""
+"""Checkpoint names the CLI understands beside paths: ``pretrained`` is the hybrid driver shipped
+with the package (the robust one, trained in the randomised world with traffic), ``pretrained-plain``
+the earlier driver of the plain world (the quickstart's recipe: faster on a dry empty road, lost on ice
+or in traffic); both made by the commands in ``drivesim_cli/pretrained/README.md``. ``pretrained-robust``,
+the robust driver's name before it became ``pretrained``, still names it."""
 
 from __future__ import annotations
 
@@ -9,13 +11,21 @@ from pathlib import Path
 from drivesim_cli import CLIError
 
 PRETRAINED_DIR = Path(__file__).parent / "pretrained"
-PRETRAINED = {"pretrained": "hybrid-driver.pt", "pretrained-robust": "hybrid-robust-driver.pt"}
+PRETRAINED = {"pretrained": "hybrid-robust-driver.pt", "pretrained-plain": "hybrid-driver.pt"}
+#: older names of shipped checkpoints, and the name each is now
+ALIASES = {"pretrained-robust": "pretrained"}
+
+
+def shipped_name(name_or_path: str) -> str | None:
+    """The shipped checkpoint's name this names (an alias gives its current name), or None for a path."""
+    name = ALIASES.get(name_or_path, name_or_path)
+    return name if name in PRETRAINED else None
 
 
 def resolve_checkpoint(name_or_path: str) -> Path:
     """A shipped checkpoint's name, a checkpoint file, or a run directory holding checkpoint.pt."""
-    if name_or_path in PRETRAINED:
-        path = PRETRAINED_DIR / PRETRAINED[name_or_path]
+    if (name := shipped_name(name_or_path)) is not None:
+        path = PRETRAINED_DIR / PRETRAINED[name]
         if not path.is_file():
             raise CLIError(f"--checkpoint {name_or_path}: the shipped checkpoint {path} is missing from this installation")
         return path

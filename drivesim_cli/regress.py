@@ -110,7 +110,7 @@ def _checkpoint_policy(paths: tuple[str, ...], env):
 def _checkpoint_driver(spec: str):
     from scenarios import Driver
 
-    from drivesim_cli.checkpoints import PRETRAINED, resolve_checkpoint, split_checkpoints
+    from drivesim_cli.checkpoints import resolve_checkpoint, shipped_name, split_checkpoints
 
     from agents import load_policy
 
@@ -133,7 +133,7 @@ def _checkpoint_driver(spec: str):
         paths.append(p.resolve())
         settings = readings
     # a shipped checkpoint is named as such, so that its suite's baseline matches it
-    name = spec if spec in PRETRAINED else "checkpoint" if len(paths) == 1 else "ensemble"
+    name = shipped_name(spec) or ("checkpoint" if len(paths) == 1 else "ensemble")
     return Driver(name, functools.partial(_checkpoint_policy, tuple(str(p) for p in paths)), settings)
 
 
@@ -160,7 +160,9 @@ def run_regress(args) -> int:
         except ReportError as err:
             raise CLIError(str(err)) from None
     if args.suite is None:
-        args.suite = "pretrained" if args.checkpoint == "pretrained" else "builtin"
+        from drivesim_cli.checkpoints import shipped_name
+
+        args.suite = "pretrained" if args.checkpoint and shipped_name(args.checkpoint) == "pretrained" else "builtin"
     try:
         suite = scenarios.load_suite(args.suite)
     except scenarios.ScenarioError as err:

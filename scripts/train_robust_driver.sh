@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The recipe of the shipped `pretrained-robust` driver (drivesim_cli/pretrained/README.md), as one command:
+# The recipe of the shipped `pretrained` driver (drivesim_cli/pretrained/README.md), as one command:
 #
 #     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; 1 h 44 min on 2 cores
 #

@@ -15,12 +15,12 @@ from drivesim_cli.checkpoints import resolve_checkpoint  # noqa: E402
 
 
 def _world():
-    readings = load_policy(resolve_checkpoint("pretrained-robust")).env_kwargs
+    readings = load_policy(resolve_checkpoint("pretrained")).env_kwargs
     return {**readings, "max_steps": 200, "randomize": {"traffic": [4, 4], "traffic_speed": [6, 8]}}
 
 
 def test_states_among_slow_cars_are_labelled_with_the_pass_and_its_side_the_same_on_every_run():
-    data = label_fit.collect("pretrained-robust", _world(), {"pass_side": "left"}, episodes=5, first_seed=0,
+    data = label_fit.collect("pretrained", _world(), {"pass_side": "left"}, episodes=5, first_seed=0,
                              expert_share=0.5)
     kinds = set(data["kind"])
     assert "passing" in kinds and "plain" in kinds, kinds
@@ -31,7 +31,7 @@ def test_states_among_slow_cars_are_labelled_with_the_pass_and_its_side_the_same
     result = label_fit.fit(data, "side", (32, 32), epochs=2)
     assert result["hazard"]["states"] == sum(result[k]["states"] for k in ("passing", "box", "other hazard"))
     assert result["plain"]["states"] > 0 and result["plain"]["steer_mse"] >= 0.0
-    again = label_fit.collect("pretrained-robust", _world(), {"pass_side": "left"}, episodes=5, first_seed=0,
+    again = label_fit.collect("pretrained", _world(), {"pass_side": "left"}, episodes=5, first_seed=0,
                               expert_share=0.5)
     assert np.array_equal(again["label"], data["label"]) and label_fit.fit(again, "side", (32, 32), epochs=2) == result
 

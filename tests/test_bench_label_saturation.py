@@ -20,11 +20,11 @@ def test_shares_count_the_steps_at_each_bound():
 
 def test_a_lap_of_the_reference_driver_is_full_throttle_for_much_of_it_and_the_table_says_so():
     # the reference driver labels the lap of a driver and of a teacher mean alike, step for step
-    got = label_saturation.measure("pretrained-robust", "pretrained-robust,pretrained-robust", 1)
+    got = label_saturation.measure("pretrained", "pretrained,pretrained", 1)
     assert got["reference labels"]["steps"] == got["student actions"]["steps"] == got["teacher-mean labels"]["steps"] > 300
     assert got["reference labels"]["throttle at +1"] > 0.2  # it accelerates flat out out of every bend
     # the mean of two copies of the driver is the driver
     assert got["teacher-mean labels"]["throttle >= 0.99"] == got["student actions"]["throttle >= 0.99"]
-    done = subprocess.run([sys.executable, str(ROOT / "bench" / "label_saturation.py"), "--checkpoint", "pretrained-robust",
+    done = subprocess.run([sys.executable, str(ROOT / "bench" / "label_saturation.py"), "--checkpoint", "pretrained",
                            "--tracks", "0"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and "--tracks must be at least 1" in done.stderr

@@ -41,7 +41,8 @@ def test_robust_driver_bench_judges_switchback_and_validation_tracks_and_refuses
     assert report["tracks"] == ["switchback:1000000", "switchback:1000000"]
     assert [t["track"] for t in report["plain"]["per_track"]["reference"]] == ["switchback:1000000"]
     # the same observation shape, other readings: refused by name rather than driven blind
-    done = subprocess.run(cmd[:-2] + ["--env-kwargs", '{"ray_layout": "forward"}'], capture_output=True, text=True,
+    plain = [("pretrained-plain" if arg == "pretrained" else arg) for arg in cmd[:-2]]
+    done = subprocess.run(plain + ["--env-kwargs", '{"ray_layout": "forward"}'], capture_output=True, text=True,
                           cwd=tmp_path, timeout=300)
     assert done.returncode != 0 and "trained with ray_layout='uniform', but the env has ray_layout='forward'" in done.stderr
 
@@ -74,16 +75,16 @@ def test_an_ensemble_of_checkpoints_drives_their_mean_action_and_refuses_a_membe
     env = gym.make("drivesim/Track-v0")
     try:
         obs, _ = env.reset(seed=0)
-        single = robust_driver.CheckpointDriver("pretrained")(env)
-        twice = robust_driver.CheckpointDriver("pretrained, pretrained")(env)
+        single = robust_driver.CheckpointDriver("pretrained-plain")(env)
+        twice = robust_driver.CheckpointDriver("pretrained-plain, pretrained-plain")(env)
         assert isinstance(twice, agents.MeanPolicy) and len(twice.members) == 2
         assert np.allclose(twice(obs), single(obs), atol=1e-6)
-        with pytest.raises(agents.CheckpointError):  # pretrained-robust reads more than this env gives
-            robust_driver.CheckpointDriver("pretrained,pretrained-robust")(env)
+        with pytest.raises(agents.CheckpointError):  # pretrained (the robust driver) reads more than this env gives
+            robust_driver.CheckpointDriver("pretrained-plain,pretrained")(env)
     finally:
         env.close()
     with pytest.raises(CLIError, match="empty checkpoint"):
-        robust_driver.CheckpointDriver("pretrained,").paths()
+        robust_driver.CheckpointDriver("pretrained-plain,").paths()
 
 
 def test_stability_bench_judges_every_round_of_a_dagger_run_and_finds_the_worst_drop_after_the_target(tmp_path):

@@ -74,7 +74,7 @@ def test_the_recipe_defaults_are_those_of_the_shipped_robust_driver():
 
     text = SCRIPT.read_text()
     world = json.loads(re.search(r"export WORLD=\$\{WORLD:-'(.*)'\}", text).group(1))
-    shipped = agents.load_checkpoint(resolve_checkpoint("pretrained-robust"))
+    shipped = agents.load_checkpoint(resolve_checkpoint("pretrained"))
     assert world == shipped["env_kwargs"]  # the script remakes the shipped file's world
     distill = re.search(r"DISTILL_ARGS=\$\{DISTILL_ARGS---set hidden_sizes=(\[[0-9, ]+\])\}", text).group(1)
     assert json.loads(distill) == shipped["config"]["hidden_sizes"] and shipped["counters"]["seed"] == 1
