@@ -5,7 +5,7 @@ drivesim_cli/pretrained/ were made).
     python bench/eval_pretrained.py --checkpoint drivesim_cli/pretrained/hybrid-robust-driver.pt \
         --randomize full --tracks 100 --workers 2 --out drivesim_cli/pretrained         # pretrained
     python bench/eval_pretrained.py --checkpoint drivesim_cli/pretrained/hybrid-driver.pt \
-        --run runs/pretrained --tracks 100 --name -plain --out drivesim_cli/pretrained  # pretrained-plain
+        --run runs/pretrained --tracks 100 --name plain --out drivesim_cli/pretrained   # pretrained-plain
 
 The tracks are generator seeds 2,000,000 and up: outside RandomTrack-v0's training range
 and apart from the 1,000,000+ tracks that training used to pick its best checkpoint. Both
@@ -40,10 +40,11 @@ def main() -> None:
     ap.add_argument("--tracks", type=int, default=100)
     ap.add_argument("--randomize", default="none", help="also drive the tracks with this randomize= spec (e.g. full)")
     ap.add_argument("--workers", type=int, default=1, help="processes (the results do not depend on it)")
-    ap.add_argument("--name", default="", help="suffix of the files written: evaluation<NAME>.md, .json, "
-                                               "learning_curve<NAME>.png")
+    ap.add_argument("--name", default="", help="the files written are evaluation-NAME.md, .json and "
+                                               "learning_curve-NAME.png (default: evaluation.md, ...)")
     ap.add_argument("--out", required=True, type=Path)
     args = ap.parse_args()
+    suffix = f"-{args.name}" if args.name else ""
     args.out.mkdir(parents=True, exist_ok=True)
     tracks = heldout_tracks(args.tracks, start=TEST_SEED_START)
     ckpt = agents.load_checkpoint(args.checkpoint)
@@ -72,10 +73,10 @@ def main() -> None:
                   "actuator delay, road width, obstacles and traffic drawn at each track's reset (`drivesim.randomize`), "
                   "the same draws for both drivers.\n\n" + table_r)
         data["randomized"] = {"randomize": args.randomize, **data_r}
-    (args.out / f"evaluation{args.name}.md").write_text(header + table)
-    (args.out / f"evaluation{args.name}.json").write_text(json.dumps(data, indent=2) + "\n")
+    (args.out / f"evaluation{suffix}.md").write_text(header + table)
+    (args.out / f"evaluation{suffix}.json").write_text(json.dumps(data, indent=2) + "\n")
     if args.run is not None:
-        plot_learning_curve(args.run, args.out / f"learning_curve{args.name}.png", title="pretrained hybrid driver: training")
+        plot_learning_curve(args.run, args.out / f"learning_curve{suffix}.png", title="pretrained hybrid driver: training")
     print(table.split("\n\n")[0])
     print(table.split("\n\n")[1])
     print(f"({time.perf_counter() - t:.0f} s)")
