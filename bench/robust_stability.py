@@ -3,7 +3,7 @@
 labelled steps on the recipe's budget), judged on the same held-out randomised tracks:
 
     .venv/bin/python bench/robust_stability.py --runs runs/robust/driver,runs/robust-seed2/driver \
-        --tracks 100 --workers 2 --env-kwargs '<the driver's readings>' [--json out.json] [--plot out.png]
+        --tracks 100 --workers 2 [--json out.json] [--plot out.png]     # in the first run's readings
 
 For each run: the clean-lap rate after every round, the first round at or above ``--target``
 (default 0.9, the issue's), and the worst later evaluation's drop below the target. The issue's
@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import agents  # noqa: E402
 from randomized_reference import parse_randomize, reference_trials  # noqa: E402
-from robust_driver import CheckpointDriver  # noqa: E402
+from robust_driver import CheckpointDriver, checkpoint_readings  # noqa: E402
 
 from drivesim.evaluation import (HELDOUT_SEED_START, TEST_SEED_START, heldout_tracks, parallel_lap_trials,  # noqa: E402
                                  randomized_settings, summary)
@@ -96,7 +96,8 @@ def main() -> None:
     ap.add_argument("--tracks", type=int, default=100)
     ap.add_argument("--track-set", choices=("test", "validation"), default="validation")
     ap.add_argument("--randomize", default="full", help="the randomised world: a preset name or a JSON table")
-    ap.add_argument("--env-kwargs", default="{}", help="JSON: the world's settings (the drivers' readings)")
+    ap.add_argument("--env-kwargs", default=None, help="JSON: the world's settings (default: the first run's last "
+                                                        "round's readings, its observation settings)")
     ap.add_argument("--target", type=float, default=0.9)
     ap.add_argument("--max-drop", type=float, default=0.1)
     ap.add_argument("--workers", type=int, default=2)
@@ -110,7 +111,7 @@ def main() -> None:
         ap.error(f"--runs {args.runs!r} names an empty run")
     runs = [Path(r) for r in names]
     checkpoints = {str(r): round_checkpoints(r) for r in runs}  # every bad run fails before any lap
-    base = json.loads(args.env_kwargs)
+    base = json.loads(args.env_kwargs) if args.env_kwargs is not None else checkpoint_readings(checkpoints[str(runs[0])][-1][1])
     spec = parse_randomize(args.randomize)
     first = TEST_SEED_START if args.track_set == "test" else HELDOUT_SEED_START
     tracks = heldout_tracks(args.tracks, first)
