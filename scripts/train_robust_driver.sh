@@ -8,7 +8,8 @@
 #    (default: WORLD), both with labels 2 % faster than the reference that lap times are judged against, passing a
 #    car on the left as decided from the present state, and braking behind one no harder than for a corner
 #    (TEACHER_ARGS, TEACHER2_ARGS); every run reads the reference's planned move past the car ahead (observe_pass_plan);
-# 2. one student of the ten's mean action (--imitate-teacher, seed 1) in WORLD: OUT/driver/imitation.pt is the driver.
+# 2. one student of the ten's mean action (--imitate-teacher, seed 1) in DISTILL_WORLD (default: TEACHER_WORLD, where
+#    the hazards are): OUT/driver/imitation.pt is the driver.
 # TEACHER2_WORLD=none keeps to the first five.
 # Each run's log is OUT/<run>.log. IMITATE_STEPS and IMITATE_ROUNDS (default 1000000 and 10) shrink it
 # for a try; the shipped driver is the default's. TRAIN_ARGS are added to every run (e.g.
@@ -32,7 +33,7 @@ LABELS="--imitate-pace 0.8,0.6 --imitate-pass-side left --imitate-pass-line memo
 export TRAIN_ARGS=${TRAIN_ARGS:-} TEACHER_ARGS=${TEACHER_ARGS-$LABELS} TEACHER2_ARGS=${TEACHER2_ARGS-$LABELS}
 # the driver's own network is larger than its teachers' (384x384, under 1 MB): it fits their mean more closely
 export DISTILL_ARGS=${DISTILL_ARGS---set hidden_sizes=[384,384]}
-# WORLD (the --env-kwargs of the distillation, and of the second five teachers) may be given to try another world:
+# WORLD (the --env-kwargs of the second five teachers) may be given to try another world:
 # randomize="full" on tracks 0.6-1.2x as long and 0.6-1.4x as wide, boxes clustered in one stretch half the time, a
 # car broken down in its lane half the time, switchbacks and fast circuits among the tracks
 export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.5, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 2}, "obstacle_cluster": 0.5, "width_scale": [0.6, 1.4]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 6, "switchback": 2, "fast": 1}, "object_range": 90.0, "observe_width": true, "observe_pass_plan": true}'}
@@ -40,16 +41,18 @@ export WORLD=${WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2],
 # down in its lane 8 times in 10, a slalom of boxes 3 times in 10
 export TEACHER_WORLD=${TEACHER_WORLD:-'{"randomize": {"base": "full", "track_scale": [0.6, 1.2], "stopped_in_lane": 0.8, "traffic_behaviour": {"calm": 6, "aggressive": 3, "stopped": 3}, "obstacle_cluster": 0.5, "width_scale": [0.6, 1.4], "obstacle_slalom": 0.3, "traffic": [2, 5], "traffic_speed": [6, 16]}, "observe_motion": true, "ray_hit_info": true, "observe_grip": true, "num_rays": 64, "observe_route": true, "observe_objects": 4, "track_generator": {"random": 6, "switchback": 2, "fast": 1}, "object_range": 90.0, "observe_width": true, "observe_pass_plan": true}'}
 export TEACHER2_WORLD=${TEACHER2_WORLD:-$WORLD}
+# the distillation's world: the first five's, where its student meets the slaloms and stopped cars its teachers know
+export DISTILL_WORLD=${DISTILL_WORLD:-$TEACHER_WORLD}
 
 if [[ -e "$OUT" ]] && [[ -n "$(ls -A "$OUT")" ]]; then
     echo "train_robust_driver: $OUT is not empty; give a new directory" >&2
     exit 2
 fi
 mkdir -p "$OUT"
-# the driver's readings (WORLD's observation settings), which the judging envs must give it: read now, so that a
-# WORLD drivesim cannot read stops the script before hours of training, not after them
+# the driver's readings (DISTILL_WORLD's observation settings), which the judging envs must give it: read now, so
+# that a world drivesim cannot read stops the script before hours of training, not after them
 readings=$("$(dirname "$DRIVESIM")/python" -c 'import json, sys; from drivesim import observation_settings
-print(json.dumps(observation_settings(json.loads(sys.argv[1]))))' "$WORLD")
+print(json.dumps(observation_settings(json.loads(sys.argv[1]))))' "$DISTILL_WORLD")
 
 # one DAgger run: imitate SEED NAME WORLD [--imitate-teacher CKPTS]
 imitate() {
@@ -90,6 +93,6 @@ fi
 # the teachers in a fixed order (the mean's floats depend on it): the first five, then the second five
 teachers=$(printf "$OUT/teacher-seed%s/imitation.pt," $TEACHER_SEEDS)
 [[ "$TEACHER2_WORLD" != none ]] && teachers+=$(printf "$OUT/teacher2-seed%s/imitation.pt," $TEACHER_SEEDS)
-imitate 1 driver "$WORLD" --imitate-teacher "${teachers%,}" $DISTILL_ARGS
+imitate 1 driver "$DISTILL_WORLD" --imitate-teacher "${teachers%,}" $DISTILL_ARGS
 echo "train_robust_driver: $OUT/driver/imitation.pt in $((SECONDS - start)) s; judge it with" >&2
 echo "  .venv/bin/python bench/robust_driver.py --checkpoint $OUT/driver/imitation.pt --tracks 100 --workers 2 --env-kwargs '$readings'" >&2
