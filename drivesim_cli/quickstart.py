@@ -164,7 +164,7 @@ def _quickstart(args, stage: Path, out: Path) -> list[str]:
             print(f"  {label:18s} {path}")
     print("this recipe trains on plain generated tracks; how such a driver fares on wet roads, with noisy sensors, "
           "obstacles and traffic, and the shipped robust driver for that world (--checkpoint pretrained) with its "
-          "recipe (ten 13-20-minute imitations of the reference driver, distilled into one network: 1 h 44 min on "
+          "recipe (ten 13-20-minute imitations of the reference driver, distilled into one network: about 1 h 50 min on "
           "2 cores): drivesim_cli/pretrained/README.md")
     return outputs
 

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The recipe of the shipped `pretrained` driver (drivesim_cli/pretrained/README.md), as one command:
 #
-#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; 1 h 44 min on 2 cores
+#     bash scripts/train_robust_driver.sh [OUT]        # default OUT: runs/robust; about 1 h 50 min on 2 cores
 #
 # 1. ten DAgger students of the reference driver, JOBS at a time (default 2: one a core): five (teacher-seed0-4)
 #    in TEACHER_WORLD (more traffic, more of it stopped, slalom boxes) and five (teacher2-seed0-4) in TEACHER2_WORLD
