@@ -33,6 +33,14 @@ from drivesim.plots import plot_learning_curve  # noqa: E402
 from robust_driver import CheckpointDriver  # noqa: E402
 
 
+def trained(ckpt: dict) -> str:
+    """How the checkpoint was trained: its RL env steps, or a DAgger actor's labelled steps (``--imitate``)."""
+    counters = ckpt["counters"]
+    if not counters["steps"] and counters.get("imitation_steps"):
+        return f"{counters['imitation_steps']:,} labelled steps of DAgger (`drivesim train --imitate`), `{ckpt['algo']}`'s actor"
+    return f"{counters['steps']:,} env steps of `{ckpt['algo']}`"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--checkpoint", required=True, type=Path)
@@ -63,8 +71,7 @@ def main() -> None:
                + (f" --randomize {args.randomize}" if args.randomize != "none" else "")
                + (f" --name {args.name}" if args.name else "") + f" --out {args.out}")
     header = (f"# The pretrained hybrid driver on {args.tracks} held-out tracks\n\n"
-              f"Checkpoint `{args.checkpoint.name}`: {ckpt['counters']['steps']:,} env steps of `{ckpt['algo']}` on "
-              f"`{ckpt['env_id']}`; tracks `{tracks[0]}` to `{tracks[-1]}`, never trained on nor used to select the "
+              f"Checkpoint `{args.checkpoint.name}`: {trained(ckpt)} on `{ckpt['env_id']}`; tracks `{tracks[0]}` to `{tracks[-1]}`, never trained on nor used to select the "
               f"checkpoint. Command: `{command}`.\n\n")
     if args.randomize != "none":
         world = randomized_settings(readings, args.randomize)

@@ -23,6 +23,7 @@ def test_the_robust_driver_is_judged_in_its_readings_plain_and_randomised(tmp_pa
     assert sorted(p.name for p in tmp_path.iterdir()) == ["evaluation-x.json", "evaluation-x.md"]
     md = (tmp_path / "evaluation-x.md").read_text()
     assert '## The same test tracks with `randomize="full"`' in md and "--randomize full --name x" in md
+    assert "1,000,000 labelled steps of DAgger" in md  # how it was trained: by imitation, not RL
     data = json.loads((tmp_path / "evaluation-x.json").read_text())
     # it reads 64 rays, the object list and the pass plan: given them, it laps the plain test track
     assert data["agent"]["completion"] == 1.0 and data["agent"]["collisions"] == 0
