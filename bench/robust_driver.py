@@ -193,6 +193,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.sb3 and args.train_sb3:
         ap.error("give --sb3 or --train-sb3, not both")
+    import agents
+
     spec = parse_randomize(args.randomize)
     drivers: dict[str, Any] = {"hybrid": CheckpointDriver(args.checkpoint)}
     from drivesim_cli import CLIError
@@ -213,8 +215,11 @@ def main() -> None:
     for world, randomize in (("plain", "none"), ("randomized", spec)):
         t = time.perf_counter()
         reference = reference_trials(randomize, args.tracks, args.workers, base, args.generator, first)
-        trials = {name: parallel_lap_trials(d, tracks, args.workers, **randomized_settings(base, randomize))
-                  for name, d in drivers.items()}
+        try:
+            trials = {name: parallel_lap_trials(d, tracks, args.workers, **randomized_settings(base, randomize))
+                      for name, d in drivers.items()}
+        except (agents.CheckpointError, ValueError) as err:  # the world does not give a driver its readings
+            ap.error(str(err))
         rows = [judge("reference driver", reference, reference)] + [judge(n, tr, reference) for n, tr in trials.items()]
         print_world(f"{world} ({args.tracks} {args.track_set} tracks, randomize={json.dumps(randomize)}; "
                     f"{time.perf_counter() - t:.0f} s)", rows)

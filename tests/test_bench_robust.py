@@ -44,7 +44,10 @@ def test_robust_driver_bench_judges_switchback_and_validation_tracks_and_refuses
     plain = [("pretrained-plain" if arg == "pretrained" else arg) for arg in cmd[:-2]]
     done = subprocess.run(plain + ["--env-kwargs", '{"ray_layout": "forward"}'], capture_output=True, text=True,
                           cwd=tmp_path, timeout=300)
-    assert done.returncode != 0 and "trained with ray_layout='uniform', but the env has ray_layout='forward'" in done.stderr
+    assert done.returncode == 2 and "trained with ray_layout='uniform', but the env has ray_layout='forward'" in done.stderr
+    # without the readings it was trained with (the default settings for the robust driver): an error, not a traceback
+    done = subprocess.run(cmd[:-2] + ["--env-kwargs", "{}"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 2 and "does not match env" in done.stderr and "Traceback" not in done.stderr
 
 
 def test_an_ensemble_of_checkpoints_drives_their_mean_action_and_refuses_a_member_that_does_not_fit(monkeypatch):
