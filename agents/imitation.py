@@ -125,6 +125,9 @@ class RoundStats:
     fit_loss: float
     """The loss on the aggregated data set after the fit."""
     seconds: float
+    """The round's wall time: collecting its labelled steps, then the fit."""
+    fit_seconds: float
+    """Of it, the fit's: the passes over the aggregated data, which grow with every round."""
 
 
 def _state_weights(values, n: int) -> np.ndarray:
@@ -208,6 +211,7 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
             episode_start = term | trunc
             episodes += int(episode_start.sum())
             terminated += int(term.sum())
+        t_fit = time.perf_counter()
         new_obs = obs_buf.reshape(per_round * n, *obs.shape[1:])
         new_labels = label_buf.reshape(per_round * n, *label_buf.shape[2:])
         new_weights = torch.from_numpy(weight_buf.reshape(per_round * n)) if weigh is not None else None
@@ -237,8 +241,9 @@ def imitate(agent, envs: gym.vector.VectorEnv, expert: Expert | None, cfg: Imita
                 optimizer.step()
         with torch.no_grad():
             fit = float(_policy_loss(agent.actor, data_obs, data_labels, weights, bounds, data_weights))
+        end = time.perf_counter()
         stats = RoundStats(i, beta, per_round * n, episodes, terminated / episodes if episodes else 0.0, new_loss, fit,
-                           time.perf_counter() - t0)
+                           end - t0, end - t_fit)
         out.append(stats)
         if report is not None:
             report(stats)

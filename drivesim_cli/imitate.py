@@ -266,18 +266,18 @@ def imitation_state(args, cfg, env_kwargs: dict, start, echo):
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         log = (out / "imitation.csv").open("w")
-        log.write("round,beta,steps,episodes,terminated,new_state_loss,fit_loss,seconds\n")
+        log.write("round,beta,steps,episodes,terminated,new_state_loss,fit_loss,seconds,fit_seconds\n")
 
         done: list = []
 
         def report(r):
             done.append(r)
             log.write(f"{r.round},{r.beta:g},{r.steps},{r.episodes},{r.terminated:.4f},{r.new_state_loss:.6g},"
-                      f"{r.fit_loss:.6g},{r.seconds:.2f}\n")
+                      f"{r.fit_loss:.6g},{r.seconds:.2f},{r.fit_seconds:.2f}\n")
             log.flush()
             echo(f"imitation round {r.round + 1}/{args.imitate_rounds}: expert share {r.beta:.2f}, {r.steps:,} steps, "
                  f"{r.episodes} episodes ({r.terminated:.0%} crashed), loss on new states {r.new_state_loss:.4f}, "
-                 f"after fit {r.fit_loss:.4f} ({r.seconds:.0f} s)")
+                 f"after fit {r.fit_loss:.4f} ({r.seconds:.0f} s, the fit {r.fit_seconds:.0f} s)")
             if args.imitate_keep_rounds:  # the student as this round left it (its budget: the rounds so far)
                 save(out / f"imitation-round{r.round + 1}.pt", done)
 

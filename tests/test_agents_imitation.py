@@ -276,6 +276,7 @@ def test_drivesim_train_imitate_fits_the_reference_driver_then_trains(tmp_path, 
     rows = list(csv.DictReader((out / "imitation.csv").open()))
     assert [r["beta"] for r in rows] == ["1", "0.5"] and "imitation round 2/2" in err
     assert all(float(r["fit_loss"]) < float(r["new_state_loss"]) for r in rows)  # each fit learnt its labels
+    assert all(0 < float(r["fit_seconds"]) < float(r["seconds"]) for r in rows)  # the fit is part of the round's time
     assert agents.load_checkpoint(out / "checkpoint.pt")["counters"]["steps"] == 128
     fitted = agents.load_checkpoint(out / "imitation.pt")  # the imitation's driver, before RL
     assert fitted["counters"]["imitation_steps"] == 4000 and fitted["env_kwargs"]["observe_grip"] is True
