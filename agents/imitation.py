@@ -127,7 +127,7 @@ class RoundStats:
     seconds: float
     """The round's wall time: collecting its labelled steps, then the fit."""
     fit_seconds: float
-    """Of it, the fit's: the passes over the aggregated data, which grow with every round."""
+    """Of it, the fit's: normalising the aggregated data and the passes over it, which grow with every round."""
 
 
 def _state_weights(values, n: int) -> np.ndarray:

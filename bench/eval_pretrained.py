@@ -30,7 +30,7 @@ import drivesim  # noqa: E402
 from drivesim.evaluation import (TEST_SEED_START, evaluation_table, heldout_tracks, parallel_lap_trials,  # noqa: E402
                                  randomized_settings)
 from drivesim.plots import plot_learning_curve  # noqa: E402
-from robust_driver import CheckpointDriver  # noqa: E402
+from robust_driver import CheckpointDriver, checkpoint_readings  # noqa: E402
 
 
 def trained(ckpt: dict) -> str:
@@ -56,7 +56,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     tracks = heldout_tracks(args.tracks, start=TEST_SEED_START)
     ckpt = agents.load_checkpoint(args.checkpoint)
-    readings = drivesim.observation_settings(agents.load_policy(args.checkpoint).env_kwargs)
+    readings = checkpoint_readings(args.checkpoint)
     agent_name = f"pretrained hybrid ({args.checkpoint.name})"
     t = time.perf_counter()
 
@@ -71,8 +71,8 @@ def main() -> None:
                + (f" --randomize {args.randomize}" if args.randomize != "none" else "")
                + (f" --name {args.name}" if args.name else "") + f" --out {args.out}")
     header = (f"# The pretrained hybrid driver on {args.tracks} held-out tracks\n\n"
-              f"Checkpoint `{args.checkpoint.name}`: {trained(ckpt)} on `{ckpt['env_id']}`; tracks `{tracks[0]}` to `{tracks[-1]}`, never trained on nor used to select the "
-              f"checkpoint. Command: `{command}`.\n\n")
+              f"Checkpoint `{args.checkpoint.name}`: {trained(ckpt)} on `{ckpt['env_id']}`; tracks `{tracks[0]}` to "
+              f"`{tracks[-1]}`, never trained on nor used to select the checkpoint. Command: `{command}`.\n\n")
     if args.randomize != "none":
         world = randomized_settings(readings, args.randomize)
         table_r, data_r = tables(**world)

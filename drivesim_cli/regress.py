@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from drivesim_cli import CLIError
+from drivesim_cli.checkpoints import resolve_checkpoint, shipped_name, split_checkpoints
 from drivesim_cli.checks import writable_file
 from drivesim_cli.ray_support import add_ray_arguments, session
 
@@ -110,8 +111,6 @@ def _checkpoint_policy(paths: tuple[str, ...], env):
 def _checkpoint_driver(spec: str):
     from scenarios import Driver
 
-    from drivesim_cli.checkpoints import resolve_checkpoint, shipped_name, split_checkpoints
-
     from agents import load_policy
 
     from drivesim import observation_settings
@@ -160,8 +159,6 @@ def run_regress(args) -> int:
         except ReportError as err:
             raise CLIError(str(err)) from None
     if args.suite is None:
-        from drivesim_cli.checkpoints import shipped_name
-
         args.suite = "pretrained" if args.checkpoint and shipped_name(args.checkpoint) == "pretrained" else "builtin"
     try:
         suite = scenarios.load_suite(args.suite)
